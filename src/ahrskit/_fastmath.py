@@ -46,7 +46,7 @@ from decimal import Decimal, getcontext
 
 from ahrskit._jit import njit
 
-__all__ = ["fast_asin", "fast_atan2", "fast_sincos"]
+__all__ = ["fast_asin", "fast_atan2", "fast_atan2_inline", "fast_sincos", "fast_sincos_inline"]
 
 # --- coefficients printed by benchmarks/fit_fastmath.py (ascending powers of z = r²) ---
 _SIN_Z = (-0.16666666666666666, 0.008333333333330943, -0.0001984126983674967,
@@ -186,3 +186,21 @@ def fast_asin(x):
     if not abs(x) <= 1.0:
         return math.nan
     return fast_atan2(x, math.sqrt((1.0 - x) * (1.0 + x)))
+
+
+def _inlined(kernel):
+    """``kernel`` for numba IR inlining (``inline="always"``) into its callers.
+
+    A loop over an inlined call is one body for LLVM: its branches become selects and it
+    vectorises (4–8 samples per instruction with AVX2/AVX-512; a loop of called
+    :func:`fast_atan2` stays scalar). Same code, same results; only for loops over many
+    samples, as every inlined copy adds compile time.
+    """
+    return njit(inline="always", error_model="numpy", cache=False)(
+        getattr(kernel, "py_func", kernel))
+
+
+#: :func:`fast_sincos` inlined into the caller (see :func:`_inlined`).
+fast_sincos_inline = _inlined(fast_sincos)
+#: :func:`fast_atan2` inlined into the caller (see :func:`_inlined`).
+fast_atan2_inline = _inlined(fast_atan2)

@@ -5,8 +5,10 @@ Every compiled kernel in ahrskit is decorated with :func:`njit` from this module
 ``__pycache__`` instead of compiling) and ``fastmath={"contract"}``: ``a * b + c`` may become
 one fused multiply-add (one rounding instead of two: as accurate or better, and shorter
 latency), but nothing is re-associated, no NaN/inf assumption is made, and the results are
-the same on every run of a machine (on a CPU without FMA the last bits differ). Set ``AHRSKIT_DISABLE_JIT=1`` to run every kernel as plain Python, for
-debugging and coverage.
+the same on every run of a machine (on a CPU without FMA the last bits differ).
+
+Set ``AHRSKIT_DISABLE_JIT=1`` to run every kernel as plain Python, for debugging and
+coverage.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ cannot diverge. A method registers a :class:`MethodSpec`; :func:`ahrskit.estimat
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -26,6 +27,7 @@ __all__ = [
     "MethodSpec",
     "Stream",
     "compiled_entry",
+    "fast_stream_update",
     "get_method",
     "make_params",
     "method_names",
@@ -77,6 +79,62 @@ def non_finite_message(gyr: Any, acc: Any, mag: Any, dt_s: float) -> str:
         if value is not None and not np.all(np.isfinite(value)):
             return f"{name} contains NaN or inf: {value!r}"
     return f"dt must be positive and finite (s); got {dt_s!r}"
+
+
+_FLOAT64 = np.dtype(np.float64)
+_INF = math.inf
+
+
+def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
+                       quat: NDArray[np.float64], dt_default_s: float, uses_mag: bool,
+                       fallback: Callable[..., NDArray[np.float64]]) -> Callable[..., Any]:
+    """The per-sample ``update(gyr, acc, mag=None, dt=None)`` of a compiled stream.
+
+    ``step9(buf, gyr, acc, mag, dt_s)`` and ``step6(buf, gyr, acc, dt_s)`` are entry points
+    from :func:`compiled_entry` that run one sample on the stream's buffer, write the
+    quaternion into ``quat`` (a view of ``buf``) and return 0, 1 (NaN/inf or bad ``dt``: state
+    unchanged) or 2 (an input not of length 3). The closure is one Python call per sample:
+    it sends 1-D float64 arrays (``ndim``/``dtype`` attribute reads; an entry point would
+    misread any other layout) with a float ``dt`` in (0, inf) to the kernel and everything
+    else to ``fallback`` (the Estimator's converting path, which also words the errors), and
+    returns a copy of ``quat``.
+    """
+    copy, f64, inf = quat.copy, _FLOAT64, _INF
+
+    def update(gyr, acc, mag=None, dt=None):
+        try:
+            ok = (gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
+                  and (mag is None or (mag.ndim == 1 and mag.dtype is f64)))
+        except AttributeError:
+            ok = False
+        if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < inf)):
+            return fallback(gyr, acc, mag, dt)
+        if dt is None:
+            dt = dt_default_s
+        bad = step6(buf, gyr, acc, dt) if mag is None else step9(buf, gyr, acc, mag, dt)
+        if bad:
+            if bad == 2:
+                return fallback(gyr, acc, mag, dt)
+            raise ValueError(non_finite_message(gyr, acc, mag, dt))
+        return copy()
+
+    def update_6d(gyr, acc, mag=None, dt=None):
+        try:
+            ok = gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
+        except AttributeError:
+            ok = False
+        if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < inf)):
+            return fallback(gyr, acc, None, dt)
+        if dt is None:
+            dt = dt_default_s
+        bad = step6(buf, gyr, acc, dt)
+        if bad:
+            if bad == 2:
+                return fallback(gyr, acc, None, dt)
+            raise ValueError(non_finite_message(gyr, acc, None, dt))
+        return copy()
+
+    return update if uses_mag else update_6d
 
 
 #: batch(gyr (N,3), acc (N,3), mag (N,3) or None, dt_s (N,), params) -> (quat (N,4), diagnostics)

@@ -144,6 +144,7 @@ from ahrskit.filters._mekf_kernels import (
 from ahrskit.filters.base import (
     MethodSpec,
     compiled_entry,
+    fast_stream_update,
     non_finite_message,
     register,
     run_batch_kernel,
@@ -358,7 +359,6 @@ def work_buffer(params: MekfParams = DEFAULT) -> NDArray[np.float64]:
     return b
 
 
-_FLOAT64 = np.dtype(np.float64)
 DIAGNOSTICS = (
     "gyr_bias", "sigma_att", "rest", "acc_rejected", "mag_disturbed", "velocity", "innov_mag",
     "mag_ref",
@@ -414,48 +414,12 @@ class MekfStream:
         return self._q.copy()
 
     def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
-        """A closure ``update(gyr, acc, mag=None, dt=None)`` for :class:`ahrskit.Estimator`.
+        """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
 
-        One Python call per sample: 1-D float64 arrays (any stride; length 3 checked in the
-        compiled step) go to the compiled entry point; anything else goes to ``fallback``
-        (the Estimator's converting path). Non-finite input raises ``ValueError``.
+        See :func:`ahrskit.filters.base.fast_stream_update`.
         """
-        step9, step6, buf, copy = self._step9, self._step6, self._buf, self._q.copy
-        f64 = _FLOAT64
-
-        def update(gyr, acc, mag=None, dt=None):
-            # 1-D float64 only (the entry point would misread another number of axes); the
-            # length 3 is checked in the compiled step (cheaper than a shape tuple here)
-            try:
-                ok = (gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
-                      and (mag is None or (mag.ndim == 1 and mag.dtype is f64)))
-            except AttributeError:
-                ok = False
-            if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < math.inf)):
-                return fallback(gyr, acc, mag, dt)
-            bad = (step6(buf, gyr, acc, dt_default_s if dt is None else dt) if mag is None
-                   else step9(buf, gyr, acc, mag, dt_default_s if dt is None else dt))
-            if bad:
-                if bad == 2:  # not of shape (3,): the converting path says what is wrong
-                    return fallback(gyr, acc, mag, dt)
-                raise ValueError(non_finite_message(gyr, acc, mag, dt))
-            return copy()
-
-        def update_6d(gyr, acc, mag=None, dt=None):
-            try:
-                ok = gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
-            except AttributeError:
-                ok = False
-            if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < math.inf)):
-                return fallback(gyr, acc, None, dt)
-            bad = step6(buf, gyr, acc, dt_default_s if dt is None else dt)
-            if bad:
-                if bad == 2:
-                    return fallback(gyr, acc, None, dt)
-                raise ValueError(non_finite_message(gyr, acc, None, dt))
-            return copy()
-
-        return update if uses_mag else update_6d
+        return fast_stream_update(self._step9, self._step6, self._buf, self._q, dt_default_s,
+                                  uses_mag, fallback)
 
     @property
     def diagnostics(self) -> NDArray[np.float64]:
