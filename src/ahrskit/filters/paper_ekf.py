@@ -55,11 +55,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ahrskit._fastmath import fast_atan2, fast_sincos
+from ahrskit._fastmath import fast_atan2, fast_atan2_inline, fast_sincos, fast_sincos_inline
 from ahrskit._jit import njit
 from ahrskit.filters.base import (
     MethodSpec,
     compiled_entry,
+    fast_stream_update,
     non_finite_message,
     register,
     run_batch_kernel,
@@ -228,22 +229,6 @@ def wrap_pi(a):
 
 
 @njit(inline="always", error_model="numpy")
-def fold_pitch(roll, pitch, yaw, p01):
-    """Pitch back into [-π/2, π/2] as the equivalent triple (φ+π, ±π−θ, ψ+π), P₀₁ → −P₀₁."""
-    if pitch > HALF_PI or pitch < -HALF_PI:
-        return (wrap_pi(roll + math.pi), (math.pi if pitch > 0.0 else -math.pi) - pitch,
-                wrap_pi(yaw + math.pi), -p01)
-    return roll, pitch, yaw, p01
-
-
-@njit(inline="always", error_model="numpy")
-def half_angle_sincos(a):
-    r"""``(sin(a/2), cos(a/2), sin a, cos a)``: one :func:`fast_sincos`, double-angle formulas."""
-    sh, ch = fast_sincos(0.5 * a)
-    return sh, ch, 2.0 * sh * ch, (ch - sh) * (ch + sh)
-
-
-@njit(inline="always", error_model="numpy")
 def quat_from_half_angles(shr, chr_, shp, chp, shy, chy):
     """ZYX quaternion ``(w, x, y, z)`` from the sines/cosines of the half angles."""
     return (chy * chp * chr_ + shy * shp * shr,
@@ -265,7 +250,7 @@ def rotation_step(rx, ry, rz):
         k = F0 + y * (F1 + y * (F2 + y * (F3 + y * (F4 + y * F5))))
     else:
         angle = math.sqrt(a2)
-        sh, dw = fast_sincos(0.5 * angle)
+        sh, dw = fast_sincos_inline(0.5 * angle)
         k = sh / angle
     return dw, k * rx, k * ry, k * rz
 
@@ -330,39 +315,93 @@ def jacobian_cos_pitch(pitch):
     return clamp_cos(math.cos(pitch), COS_PITCH_MIN_JACOBIAN)
 
 
+# --- one sample, in pieces -----------------------------------------------------------------
+# The streaming step calls these in order for one sample; the batch loop calls the same
+# functions in passes over a block of samples (see :func:`run`), so both give the same bits.
+# EKF1's tilt (roll, pitch) never waits for EKF2's yaw: the exact propagation of roll and
+# pitch does not involve yaw, and the yaw step only needs the tilt and a yaw increment.
+
+
 @njit(inline="always", error_model="numpy")
-def predict(st, q, gx, gy, gz, dt, exact):
-    """EKF1 and EKF2 prediction: eq. 1–3 (forward Euler or exact), P = A P Aᵀ + Q.
+def noise_variances(cf, dt):
+    """(Q, R_acc, R_mag) of one step, rad²: per step (Table 5) or densities (q·Δt, r/Δt)."""
+    if cf[_C_PER_STEP] != 0.0:
+        return cf[_C_Q], cf[_C_RA], cf[_C_RM]
+    return cf[_C_Q] * dt, cf[_C_RA] / dt, cf[_C_RM] / dt
 
-    ``st`` is the state tuple (see ``_S_*``); sin/cos of roll and pitch (and of their halves)
-    come from its cache. Returns (roll, pitch, yaw, p00, p01, p11, p_yaw).
 
-    Exact propagation without yaw: with q(x) = q_z(ψ) ⊗ r, r = q_y(θ) ⊗ q_x(φ), the product
-    q(x) ⊗ exp(ωΔt/2) has the roll and pitch of r ⊗ exp(ωΔt/2) and the yaw ψ + ψ_r (a
-    rotation about z on the left only turns the first column of the rotation matrix). So
-    roll and pitch of the next step do not wait for this step's heading update.
+@njit(inline="always", error_model="numpy")
+def tilt_measurement(ax, ay, az):
+    r"""Eq. 4–5 and the roll weight: ``(φ_a, θ_a, |a|²/(a_y² + a_z²))`` (rad, rad, 1).
+
+    φ_a = atan2(a_y, a_z), θ_a = atan2(−a_x, √(a_y² + a_z²)). The weight scales the roll
+    variance when ``tilt_weighted_roll``: eq. 4 carries no roll information at pitch ±90°.
     """
-    roll, pitch, yaw = st[_S_ROLL], st[_S_PITCH], st[_S_YAW]
-    p00, p01, p11 = st[_S_P00], st[_S_P01], st[_S_P11]
-    sr, cr, sp, cp = st[_S_SR], st[_S_CR], st[_S_SP], st[_S_CP]
+    ayz2 = ay * ay + az * az
+    return (fast_atan2_inline(ay, az), fast_atan2_inline(-ax, math.sqrt(ayz2)),
+            (ax * ax + ayz2) / (ayz2 + 1e-12))
+
+
+@njit(inline="always", error_model="numpy")
+def fold_tilt(roll, pitch, p01):
+    """Pitch back into [-π/2, π/2]: (φ+π, ±π−θ), P₀₁ → −P₀₁; returns (φ, θ, P₀₁, folded).
+
+    The equivalent triple also turns yaw by π: ``folded`` (0 or 1) tells the yaw step.
+    """
+    if pitch > HALF_PI or pitch < -HALF_PI:
+        return (wrap_pi(roll + math.pi), (math.pi if pitch > 0.0 else -math.pi) - pitch,
+                -p01, 1.0)
+    return roll, pitch, p01, 0.0
+
+
+@njit(inline="always", error_model="numpy")
+def exact_tilt_rotation(shr, chr_, shp, chp, dw, dx, dy, dz):
+    r"""Eq. 1–3 integrated exactly over one step, without yaw.
+
+    With q(x) = q_z(ψ) ⊗ r, r = q_y(θ) ⊗ q_x(φ), the product q(x) ⊗ exp(ωΔt/2) has the roll
+    and pitch of r ⊗ exp(ωΔt/2) and the yaw ψ + ψ_r: a rotation about z on the left only
+    turns the first column of the rotation matrix. ``(dw, dx, dy, dz)`` is exp(ωΔt/2)
+    (:func:`rotation_step`). Returns (φ', θ', R₁₀, R₀₀) of r ⊗ exp(ωΔt/2), with
+    ψ_r = atan2(R₁₀, R₀₀) (left to :func:`yaw_increment`). Pitch as
+    atan2(−R₂₀, hypot(R₂₁, R₂₂)) is accurate at ±90°; no 1/cos θ anywhere.
+    """
+    qw, qx, qy, qz = chp * chr_, chp * shr, shp * chr_, -shp * shr
+    w = qw * dw - qx * dx - qy * dy - qz * dz
+    x = qw * dx + qx * dw + qy * dz - qz * dy
+    y = qw * dy - qx * dz + qy * dw + qz * dx
+    z = qw * dz + qx * dy - qy * dx + qz * dw
+    r00 = 1.0 - 2.0 * (y * y + z * z)
+    r10 = 2.0 * (w * z + x * y)
+    roll = fast_atan2_inline(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = fast_atan2_inline(2.0 * (w * y - z * x), math.sqrt(r00 * r00 + r10 * r10))
+    return roll, pitch, r10, r00
+
+
+@njit(inline="always", error_model="numpy")
+def predict_tilt(t, q, gx, gy, gz, dq, dt, exact):
+    """EKF1 prediction: eq. 1–2 (exact or forward Euler), P⁻ = A P Aᵀ + Q.
+
+    ``t`` is the tilt tuple (see :func:`tilt_tuple`), ``dq`` the step rotation exp(ωΔt/2)
+    (used when ``exact``). Returns (φ, θ, p00, p01, p11, yaw_y,
+    yaw_x, folds): the yaw increment of the step is atan2(yaw_y, yaw_x) (exact) or yaw_y
+    (Euler), plus ``folds``·π.
+    """
+    roll, pitch, p00, p01, p11, sr, cr, sp, cp, shr, chr_, shp, chp = t
     u = sr * gy + cr * gz  # appears in eq. 1, 3 and in ∂φ̇/∂θ
     v = cr * gy - sr * gz  # eq. 2, and ∂φ̇/∂φ = tan θ · v
     if exact:
-        shr, chr_, shp, chp = st[_S_SHR], st[_S_CHR], st[_S_SHP], st[_S_CHP]
-        roll_n, pitch_n, yaw_r = rotate_quaternion(chp * chr_, chp * shr, shp * chr_,
-                                                   -shp * shr, gx, gy, gz, dt)
-        yaw_n = yaw + yaw_r
+        roll_n, pitch_n, yaw_y, yaw_x = exact_tilt_rotation(shr, chr_, shp, chp, dq[0], dq[1],
+                                                            dq[2], dq[3])
         if abs(pitch + dt * v) > HALF_PI:  # the step went over the lock: folded triple
             p01 = -p01
     else:
         cps = clamp_cos(cp, COS_PITCH_MIN)
-        tp = sp / cps
-        roll_n = roll + dt * (gx + tp * u)
+        roll_n = roll + dt * (gx + sp / cps * u)
         pitch_n = pitch + dt * v
-        yaw_n = yaw + dt * u / cps
-    cj = clamp_cos(cp, COS_PITCH_MIN_JACOBIAN)
-    a00 = 1.0 + dt * (sp / cj) * v
-    a01 = dt * u / (cj * cj)
+        yaw_y, yaw_x = dt * u / cps, 0.0
+    inv_cj = 1.0 / clamp_cos(cp, COS_PITCH_MIN_JACOBIAN)
+    a00 = 1.0 + dt * (sp * inv_cj) * v
+    a01 = dt * u * (inv_cj * inv_cj)
     a10 = -dt * u
     # P⁻ = A P Aᵀ + Q with A = [[a00, a01], [a10, 1]]
     t00 = a00 * p00 + a01 * p01
@@ -372,15 +411,15 @@ def predict(st, q, gx, gy, gz, dt, exact):
     n00 = t00 * a00 + t01 * a01 + q
     n01 = t00 * a10 + t01
     n11 = t10 * a10 + t11 + q
-    roll_n, pitch_n, yaw_n, n01 = fold_pitch(roll_n, pitch_n, yaw_n, n01)
-    return wrap_pi(roll_n), pitch_n, wrap_pi(yaw_n), n00, n01, n11, st[_S_PY] + q
+    roll_n, pitch_n, n01, folds = fold_tilt(roll_n, pitch_n, n01)
+    return wrap_pi(roll_n), pitch_n, n00, n01, n11, yaw_y, yaw_x, folds
 
 
 @njit(inline="always", error_model="numpy")
-def update_tilt(roll, pitch, yaw, p00, p01, p11, r_pitch, r_roll, acc_roll, acc_pitch):
+def update_tilt(roll, pitch, p00, p01, p11, r_pitch, r_roll, acc_roll, acc_pitch):
     """EKF1 update with H = I: K = P⁻(P⁻ + R)⁻¹, x += K ν (ν wrapped), P = (I − K)P⁻.
 
-    Returns (roll, pitch, yaw, p00, p01, p11) (yaw changes only when pitch is folded).
+    Returns (φ, θ, p00, p01, p11, folded).
     """
     s00, s11 = p00 + r_roll, p11 + r_pitch
     inv_det = 1.0 / (s00 * s11 - p01 * p01)
@@ -397,196 +436,331 @@ def update_tilt(roll, pitch, yaw, p00, p01, p11, r_pitch, r_roll, acc_roll, acc_
     n00 = (1.0 - k00) * p00 - k01 * p01
     n01 = 0.5 * (((1.0 - k00) * p01 - k01 * p11) + (-k10 * p00 + (1.0 - k11) * p01))
     n11 = -k10 * p01 + (1.0 - k11) * p11
-    roll, pitch, yaw, n01 = fold_pitch(roll, pitch, yaw, n01)
-    return roll, pitch, yaw, n00, n01, n11
+    roll, pitch, n01, folded = fold_tilt(roll, pitch, n01)
+    return roll, pitch, n00, n01, n11, folded
 
 
 @njit(inline="always", error_model="numpy")
-def update_heading(yaw, p, r, mag_yaw):
-    """EKF2 update with H = 1: returns (yaw, p_yaw)."""
-    k = p / (p + r)
-    return wrap_pi(yaw + k * wrap_pi(mag_yaw - yaw)), (1.0 - k) * p
+def tilt_tuple(roll, pitch, p00, p01, p11):
+    """(φ, θ, p00, p01, p11, sin φ, cos φ, sin θ, cos θ, sin φ/2, cos φ/2, sin θ/2, cos θ/2).
+
+    The trigonometric cache is computed once per step and reused by the heading (eq. 6–8),
+    the output quaternion and the next prediction: two sincos of half angles.
+    """
+    shr, chr_ = fast_sincos_inline(0.5 * roll)
+    shp, chp = fast_sincos_inline(0.5 * pitch)
+    return (roll, pitch, p00, p01, p11, 2.0 * shr * chr_, (chr_ - shr) * (chr_ + shr),
+            2.0 * shp * chp, (chp - shp) * (chp + shp), shr, chr_, shp, chp)
 
 
 @njit(inline="always", error_model="numpy")
-def levelled_heading(sr, cr, sp, cp, mx, my, mz, declination):
-    """Eq. 6–8 (ENU) from the sines/cosines of roll and pitch: yaw of the levelled field, rad."""
+def tilt_step(t, q, r_pitch, r_roll, exact, gx, gy, gz, dq, acc_roll, acc_pitch, dt):
+    """EKF1, one sample: returns (tilt tuple, yaw_y, yaw_x, folds) (see :func:`predict_tilt`)."""
+    roll, pitch, p00, p01, p11, yaw_y, yaw_x, folds = predict_tilt(t, q, gx, gy, gz, dq, dt,
+                                                                   exact)
+    roll, pitch, p00, p01, p11, folded = update_tilt(roll, pitch, p00, p01, p11, r_pitch,
+                                                     r_roll, acc_roll, acc_pitch)
+    return tilt_tuple(roll, pitch, p00, p01, p11), yaw_y, yaw_x, folds + folded
+
+
+@njit(inline="always", error_model="numpy")
+def yaw_increment(yaw_y, yaw_x, folds, exact):
+    """Yaw change of one step, rad: ψ_r = atan2(R₁₀, R₀₀) (exact) or Δt·ψ̇ (Euler), + folds·π."""
+    base = fast_atan2_inline(yaw_y, yaw_x) if exact else yaw_y
+    return base + folds * math.pi
+
+
+@njit(inline="always", error_model="numpy")
+def heading_measurement(shr, chr_, shp, chp, mx, my, mz, declination):
+    """Eq. 6–8 (ENU) with EKF1's roll and pitch given by their half-angle sines/cosines, rad."""
+    sr, cr = 2.0 * shr * chr_, (chr_ - shr) * (chr_ + shr)
+    sp, cp = 2.0 * shp * chp, (chp - shp) * (chp + shp)
+    bfx = mx * cp + (my * sr + mz * cr) * sp
+    bfy = my * cr - mz * sr
+    return fast_atan2_inline(bfx, bfy) - declination
+
+
+@njit(error_model="numpy")
+def tilt_heading(roll, pitch, mx, my, mz, declination):
+    """Eq. 6–8 (ENU): yaw of the field levelled with roll and pitch (rad), rad."""
+    sr, cr = fast_sincos(roll)
+    sp, cp = fast_sincos(pitch)
     bfx = mx * cp + (my * sr + mz * cr) * sp
     bfy = my * cr - mz * sr
     return fast_atan2(bfx, bfy) - declination
 
 
-@njit(error_model="numpy")
-def tilt_heading(roll, pitch, mx, my, mz, declination):
-    """Eq. 6–8 (ENU): yaw of the field levelled with roll and pitch, rad."""
-    sr, cr = fast_sincos(roll)
-    sp, cp = fast_sincos(pitch)
-    return levelled_heading(sr, cr, sp, cp, mx, my, mz, declination)
+@njit(inline="always", error_model="numpy")
+def heading_step(yaw, py, q, r_mag, dyaw, mag_yaw, has_mag):
+    """EKF2, one sample: ψ⁻ = ψ + Δψ, P⁻ = P + Q; with a heading, K = P⁻/(P⁻ + R), H = 1."""
+    yaw = wrap_pi(yaw + dyaw)
+    py = py + q
+    if has_mag:
+        k = py / (py + r_mag)
+        yaw = wrap_pi(yaw + k * wrap_pi(mag_yaw - yaw))
+        py = (1.0 - k) * py
+    return yaw, py
 
 
 @njit(inline="always", error_model="numpy")
-def accel_angles(ax, ay, az):
-    """Eq. 4–5: accelerometer roll and pitch, rad."""
-    return fast_atan2(ay, az), fast_atan2(-ax, math.sqrt(ay * ay + az * az))
+def output_quaternion(shr, chr_, shp, chp, yaw):
+    """The ZYX quaternion (w, x, y, z) of the estimate."""
+    shy, chy = fast_sincos_inline(0.5 * yaw)
+    return quat_from_half_angles(shr, chr_, shp, chp, shy, chy)
 
 
 @njit(error_model="numpy")
-def with_cache(roll, pitch, yaw, p00, p01, p11, py):
-    """The state tuple of an attitude and covariance, with its trigonometric cache."""
-    shr, chr_, sr, cr = half_angle_sincos(roll)
-    shp, chp, sp, cp = half_angle_sincos(pitch)
-    return (roll, pitch, yaw, p00, p01, p11, py, 1.0, sr, cr, sp, cp, shr, chr_, shp, chp)
-
-
-@njit(error_model="numpy")
-def initial_state_tuple(cf, acc_roll, acc_pitch, mag_yaw, has_mag):
-    """State at the first sample: the sample's angles (or zeros), P = P₀."""
+def initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag):
+    """(tilt tuple, ψ, P_ψ) at the first sample: its angles (or zeros), P = P₀."""
     p0 = cf[_C_P0]
-    if cf[_C_INIT] != 0.0:
-        return with_cache(acc_roll, acc_pitch, mag_yaw if has_mag else 0.0, p0, 0.0, p0, p0)
-    return with_cache(0.0, 0.0, 0.0, p0, 0.0, p0, p0)
+    if cf[_C_INIT] == 0.0:
+        return tilt_tuple(0.0, 0.0, p0, 0.0, p0), 0.0, p0
+    yaw = tilt_heading(acc_roll, acc_pitch, mx, my, mz, cf[_C_DECL]) if has_mag else 0.0
+    return tilt_tuple(acc_roll, acc_pitch, p0, 0.0, p0), yaw, p0
 
 
-@njit(error_model="numpy")
-def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
-    """One sample of ``paper-ekf``: predict, EKF1 update, EKF2 update.
-
-    All in registers: ``st`` is the state as a tuple of STATE_SIZE floats, ``cf`` the
-    coefficients as a tuple of COEF_SIZE floats. Returns (new state, quaternion (w, x, y, z),
-    diagnostics (acc_roll, acc_pitch, mag_yaw, σ_roll, σ_pitch, σ_yaw)).
-    """
-    acc_roll, acc_pitch = accel_angles(ax, ay, az)
-    if st[_S_INIT] == 0.0:
-        yaw0 = tilt_heading(acc_roll, acc_pitch, mx, my, mz, cf[_C_DECL]) if has_mag else 0.0
-        st = initial_state_tuple(cf, acc_roll, acc_pitch, yaw0, has_mag)
-    if cf[_C_PER_STEP] != 0.0:
-        q, ra, rm = cf[_C_Q], cf[_C_RA], cf[_C_RM]
-    else:
-        q, ra, rm = cf[_C_Q] * dt, cf[_C_RA] / dt, cf[_C_RM] / dt
-    roll, pitch, yaw, p00, p01, p11, py = predict(st, q, gx, gy, gz, dt, cf[_C_EXACT] != 0.0)
-    r_roll = ra
-    if cf[_C_TILTW] != 0.0:
-        r_roll = ra * (ax * ax + ay * ay + az * az) / (ay * ay + az * az + 1e-12)
-    roll, pitch, yaw, p00, p01, p11 = update_tilt(roll, pitch, yaw, p00, p01, p11, ra, r_roll,
-                                                  acc_roll, acc_pitch)
-    shr, chr_, sr, cr = half_angle_sincos(roll)
-    shp, chp, sp, cp = half_angle_sincos(pitch)
-    mag_yaw = math.nan
-    if has_mag:
-        mag_yaw = levelled_heading(sr, cr, sp, cp, mx, my, mz, cf[_C_DECL])
-        yaw, py = update_heading(yaw, py, rm, mag_yaw)
-    shy, chy = fast_sincos(0.5 * yaw)
-    qw, qx, qy, qz = quat_from_half_angles(shr, chr_, shp, chp, shy, chy)
-    new = (roll, pitch, yaw, p00, p01, p11, py, 1.0, sr, cr, sp, cp, shr, chr_, shp, chp)
-    diag = (acc_roll, acc_pitch, mag_yaw, math.sqrt(p00), math.sqrt(p11), math.sqrt(py))
-    return new, (qw, qx, qy, qz), diag
+# --- state arrays ----------------------------------------------------------------------------
 
 
-@njit(error_model="numpy")
-def load_state(s):
-    """The state array as a tuple (for :func:`step`)."""
-    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7],
-            s[8], s[9], s[10], s[11], s[12], s[13], s[14], s[15])
+@njit(inline="always", error_model="numpy")
+def load_tilt(s, o):
+    """The tilt tuple of a state array starting at ``o``."""
+    return (s[o + _S_ROLL], s[o + _S_PITCH], s[o + _S_P00], s[o + _S_P01], s[o + _S_P11],
+            s[o + _S_SR], s[o + _S_CR], s[o + _S_SP], s[o + _S_CP], s[o + _S_SHR],
+            s[o + _S_CHR], s[o + _S_SHP], s[o + _S_CHP])
 
 
-@njit(error_model="numpy")
-def load_coefficients(c):
-    """The coefficient array as a tuple (for :func:`step`)."""
-    return (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
+@njit(inline="always", error_model="numpy")
+def store_state(t, yaw, py, s, o):
+    """Write the tilt tuple, ψ and P_ψ into the state array at ``o`` (and mark it started)."""
+    s[o + _S_ROLL], s[o + _S_PITCH] = t[0], t[1]
+    s[o + _S_P00], s[o + _S_P01], s[o + _S_P11] = t[2], t[3], t[4]
+    s[o + _S_SR], s[o + _S_CR], s[o + _S_SP], s[o + _S_CP] = t[5], t[6], t[7], t[8]
+    s[o + _S_SHR], s[o + _S_CHR], s[o + _S_SHP], s[o + _S_CHP] = t[9], t[10], t[11], t[12]
+    s[o + _S_YAW], s[o + _S_PY], s[o + _S_INIT] = yaw, py, 1.0
 
 
-@njit(error_model="numpy")
-def store(values, out, offset):
-    """``out[offset:offset + len(values)] = values`` for a tuple of floats."""
-    for i in range(len(values)):
-        out[offset + i] = values[i]
+@njit(inline="always", error_model="numpy")
+def load_coefficients(c, o):
+    """The coefficient array (from ``o``) as a tuple."""
+    return (c[o], c[o + 1], c[o + 2], c[o + 3], c[o + 4], c[o + 5], c[o + 6], c[o + 7],
+            c[o + 8])
 
 
 @njit(error_model="numpy")
 def refresh_cache(s):
     """Recompute the trigonometric cache of a state array from its angles (after set_state)."""
-    st = with_cache(s[_S_ROLL], s[_S_PITCH], s[_S_YAW], s[_S_P00], s[_S_P01], s[_S_P11],
-                    s[_S_PY])
-    store(st, s, 0)
+    t = tilt_tuple(s[_S_ROLL], s[_S_PITCH], s[_S_P00], s[_S_P01], s[_S_P11])
+    store_state(t, s[_S_YAW], s[_S_PY], s, 0)
+
+
+# --- batch: passes over blocks ---------------------------------------------------------------
+
+#: Samples per block of :func:`run` (its scratch rows stay in the L1 cache).
+BLOCK = 128
+# Scratch rows of a block (structure of arrays: the vectorised passes read contiguous rows).
+(_W_GX, _W_GY, _W_GZ, _W_AX, _W_AY, _W_AZ, _W_MX, _W_MY, _W_MZ, _W_ROLL_A, _W_PITCH_A, _W_Q,
+ _W_RA, _W_RR, _W_RM, _W_DW, _W_DX, _W_DY, _W_DZ, _W_SHR, _W_CHR, _W_SHP, _W_CHP, _W_YAW_Y,
+ _W_YAW_X, _W_FOLDS, _W_DYAW, _W_MAG_YAW, _W_YAW) = range(29)
+_W_ROWS = 29
+
+
+@njit(inline="always", error_model="numpy")
+def measurement_noise(cf, dt, weight):
+    """(Q, R_pitch, R_roll, R_mag) of one step, rad² (R_roll scaled by the tilt weight)."""
+    q, ra, rm = noise_variances(cf, dt)
+    return q, ra, (ra * weight if cf[_C_TILTW] != 0.0 else ra), rm
+
+
+@njit(error_model="numpy")
+def prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out):
+    """The sample-only part of EKF1 for samples i0..i0+m (vectorised).
+
+    Eq. 4–5 (rows ROLL_A, PITCH_A and d_out[:, 0:2]), the noise of the step (Q, RA, RR, RM)
+    and, for the exact propagation, the step rotation exp(ωΔt/2) (DW, DX, DY, DZ).
+    """
+    for k in range(m):
+        w[_W_AX, k], w[_W_AY, k], w[_W_AZ, k] = acc[i0 + k, 0], acc[i0 + k, 1], acc[i0 + k, 2]
+        w[_W_GX, k], w[_W_GY, k], w[_W_GZ, k] = gyr[i0 + k, 0], gyr[i0 + k, 1], gyr[i0 + k, 2]
+    for k in range(m):
+        acc_roll, acc_pitch, weight = tilt_measurement(w[_W_AX, k], w[_W_AY, k], w[_W_AZ, k])
+        w[_W_ROLL_A, k], w[_W_PITCH_A, k] = acc_roll, acc_pitch
+        w[_W_Q, k], w[_W_RA, k], w[_W_RR, k], w[_W_RM, k] = measurement_noise(
+            cf, dt[i0 + k], weight)
+    if cf[_C_EXACT] != 0.0:
+        for k in range(m):
+            h = dt[i0 + k]
+            w[_W_DW, k], w[_W_DX, k], w[_W_DY, k], w[_W_DZ, k] = rotation_step(
+                w[_W_GX, k] * h, w[_W_GY, k] * h, w[_W_GZ, k] * h)
+    for k in range(m):
+        d_out[i0 + k, 0], d_out[i0 + k, 1] = w[_W_ROLL_A, k], w[_W_PITCH_A, k]
+
+
+@njit(error_model="numpy")
+def tilt_pass(t, cf, dt, i0, m, w, d_out):
+    """EKF1 over samples i0..i0+m (the recursive part): half angles, yaw parts, P diagonal."""
+    exact = cf[_C_EXACT] != 0.0
+    for k in range(m):
+        i = i0 + k
+        dq = (w[_W_DW, k], w[_W_DX, k], w[_W_DY, k], w[_W_DZ, k])
+        t, yaw_y, yaw_x, folds = tilt_step(t, w[_W_Q, k], w[_W_RA, k], w[_W_RR, k], exact,
+                                           w[_W_GX, k], w[_W_GY, k], w[_W_GZ, k], dq,
+                                           w[_W_ROLL_A, k], w[_W_PITCH_A, k], dt[i])
+        w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k] = t[9], t[10], t[11], t[12]
+        w[_W_YAW_Y, k], w[_W_YAW_X, k], w[_W_FOLDS, k] = yaw_y, yaw_x, folds
+        d_out[i, 3], d_out[i, 4] = t[2], t[4]  # variances; σ in output_pass
+    return t
+
+
+@njit(error_model="numpy")
+def heading_measurement_pass(cf, mag, has_mag, i0, m, w):
+    """Yaw increments and eq. 6–8 for samples i0..i0+m: rows DYAW, MAG_YAW (vectorised)."""
+    exact = cf[_C_EXACT] != 0.0
+    for k in range(m):
+        w[_W_DYAW, k] = yaw_increment(w[_W_YAW_Y, k], w[_W_YAW_X, k], w[_W_FOLDS, k], exact)
+    if not has_mag:
+        return
+    for k in range(m):
+        w[_W_MX, k], w[_W_MY, k], w[_W_MZ, k] = mag[i0 + k, 0], mag[i0 + k, 1], mag[i0 + k, 2]
+    declination = cf[_C_DECL]
+    for k in range(m):
+        w[_W_MAG_YAW, k] = heading_measurement(w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k],
+                                               w[_W_CHP, k], w[_W_MX, k], w[_W_MY, k],
+                                               w[_W_MZ, k], declination)
+
+
+@njit(error_model="numpy")
+def heading_pass(yaw, py, has_mag, i0, m, w, d_out):
+    """EKF2 over samples i0..i0+m (the recursive part): row YAW; d_out[:, 2], d_out[:, 5]."""
+    for k in range(m):
+        i = i0 + k
+        mag_yaw = w[_W_MAG_YAW, k] if has_mag else math.nan
+        yaw, py = heading_step(yaw, py, w[_W_Q, k], w[_W_RM, k], w[_W_DYAW, k], mag_yaw,
+                               has_mag)
+        w[_W_YAW, k] = yaw
+        d_out[i, 2], d_out[i, 5] = mag_yaw, math.sqrt(py)
+    return yaw, py
+
+
+@njit(error_model="numpy")
+def output_pass(i0, m, w, q_out, d_out):
+    """Quaternions (rows DW..DZ reused) and σ of roll, pitch for samples i0..i0+m (vectorised)."""
+    for k in range(m):
+        (w[_W_DW, k], w[_W_DX, k], w[_W_DY, k], w[_W_DZ, k]) = output_quaternion(
+            w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k], w[_W_YAW, k])
+    for k in range(m):
+        i = i0 + k
+        q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = (w[_W_DW, k], w[_W_DX, k],
+                                                              w[_W_DY, k], w[_W_DZ, k])
+        d_out[i, 3], d_out[i, 4] = math.sqrt(d_out[i, 3]), math.sqrt(d_out[i, 4])
 
 
 @njit(error_model="numpy")
 def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
-    """Batch loop over :func:`step` (``mag`` may be a (1, 3) dummy when ``has_mag`` is False).
+    """Batch ``paper-ekf`` (``mag`` may be a (1, 3) dummy when ``has_mag`` is False).
 
-    ``q_out`` (N, 4) and ``d_out`` (N, DIAG_SIZE). The state stays in registers between
-    samples (no array is handed to a sub-function in the loop: no reference counting).
+    ``q_out`` (N, 4) and ``d_out`` (N, DIAG_SIZE). Per block of :data:`BLOCK` samples:
+    eq. 4–5 (vectorised), EKF1 (serial), yaw increments and eq. 6–8 (vectorised), EKF2
+    (serial), quaternions (vectorised). Only the two recursions are serial, and they are
+    short: the transcendental functions of a sample that do not feed its own recursion run
+    4–8 samples per instruction. The same functions as :func:`step`, in the same order.
     """
-    st = load_state(s)
-    cf = load_coefficients(c)
-    for i in range(gyr.shape[0]):
-        j = i if has_mag else 0
-        st, q, d = step(st, cf, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1],
-                        acc[i, 2], mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
-        q_out[i, 0] = q[0]
-        q_out[i, 1] = q[1]
-        q_out[i, 2] = q[2]
-        q_out[i, 3] = q[3]
-        for k in range(DIAG_SIZE):
-            d_out[i, k] = d[k]
-    store(st, s, 0)
+    cf = load_coefficients(c, 0)
+    w = np.empty((_W_ROWS, BLOCK))
+    t, yaw, py, started = load_tilt(s, 0), s[_S_YAW], s[_S_PY], s[_S_INIT] != 0.0
+    for i0 in range(0, gyr.shape[0], BLOCK):
+        m = min(BLOCK, gyr.shape[0] - i0)
+        prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out)
+        if not started:
+            j = i0 if has_mag else 0
+            t, yaw, py = initial_attitude(cf, w[_W_ROLL_A, 0], w[_W_PITCH_A, 0], mag[j, 0],
+                                          mag[j, 1], mag[j, 2], has_mag)
+            started = True
+        t = tilt_pass(t, cf, dt, i0, m, w, d_out)
+        heading_measurement_pass(cf, mag, has_mag, i0, m, w)
+        yaw, py = heading_pass(yaw, py, has_mag, i0, m, w, d_out)
+        output_pass(i0, m, w, q_out, d_out)
+    if started:
+        store_state(t, yaw, py, s, 0)
 
 
-# Streaming buffer: [state (STATE_SIZE) | coefficients (COEF_SIZE) | diagnostics (DIAG_SIZE)]
+# --- streaming: one sample -------------------------------------------------------------------
+
+# Streaming buffer: [state | coefficients | diagnostics | quaternion]
 _B_C = STATE_SIZE
 _B_D = STATE_SIZE + COEF_SIZE
-BUFFER_SIZE = _B_D + DIAG_SIZE
-_STREAM_SIG = "int64(float64[::1], float64[::1], float64[:], float64[:], float64[:], float64)"
-_STREAM_SIG_6D = "int64(float64[::1], float64[::1], float64[:], float64[:], float64)"
+_B_Q = _B_D + DIAG_SIZE
+BUFFER_SIZE = _B_Q + 4
+_STREAM_SIG = "int64(float64[::1], float64[:], float64[:], float64[:], float64)"
+_STREAM_SIG_6D = "int64(float64[::1], float64[:], float64[:], float64)"
 
 
-@njit(error_model="numpy")
-def _finite_sample(g, a, dt):
+@njit(inline="always", error_model="numpy")
+def step(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
+    """One sample of ``paper-ekf`` on the streaming buffer ``b`` (state, coefficients, outputs).
+
+    Eq. 4–5, EKF1, the yaw increment, eq. 6–8, EKF2, the quaternion: the functions of
+    :func:`run`, in its order.
+    """
+    cf = load_coefficients(b, _B_C)
+    acc_roll, acc_pitch, weight = tilt_measurement(ax, ay, az)
+    if b[_S_INIT] == 0.0:
+        t, yaw, py = initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag)
+    else:
+        t, yaw, py = load_tilt(b, 0), b[_S_YAW], b[_S_PY]
+    exact = cf[_C_EXACT] != 0.0
+    q, ra, r_roll, rm = measurement_noise(cf, dt, weight)
+    dq = rotation_step(gx * dt, gy * dt, gz * dt) if exact else (1.0, 0.0, 0.0, 0.0)
+    t, yaw_y, yaw_x, folds = tilt_step(t, q, ra, r_roll, exact, gx, gy, gz, dq, acc_roll,
+                                       acc_pitch, dt)
+    dyaw = yaw_increment(yaw_y, yaw_x, folds, exact)
+    mag_yaw = math.nan
+    if has_mag:
+        mag_yaw = heading_measurement(t[9], t[10], t[11], t[12], mx, my, mz, cf[_C_DECL])
+    yaw, py = heading_step(yaw, py, q, rm, dyaw, mag_yaw, has_mag)
+    store_state(t, yaw, py, b, 0)
+    b[_B_Q], b[_B_Q + 1], b[_B_Q + 2], b[_B_Q + 3] = output_quaternion(t[9], t[10], t[11],
+                                                                       t[12], yaw)
+    b[_B_D], b[_B_D + 1], b[_B_D + 2] = acc_roll, acc_pitch, mag_yaw
+    b[_B_D + 3], b[_B_D + 4], b[_B_D + 5] = math.sqrt(t[2]), math.sqrt(t[4]), math.sqrt(py)
+
+
+@njit(inline="always", error_model="numpy")
+def finite_sample(g, a, dt):
+    """Whether gyr and acc are finite and 0 < dt < inf."""
     return (math.isfinite(g[0] + g[1] + g[2]) and math.isfinite(a[0] + a[1] + a[2])
             and dt > 0.0 and dt < math.inf)
 
 
-@njit(error_model="numpy")
-def _stream_core(buf, q_out, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
-    st, q, d = step(load_state(buf), load_coefficients(buf[_B_C:_B_D]), gx, gy, gz, ax, ay,
-                    az, mx, my, mz, has_mag, dt)
-    store(st, buf, 0)
-    store(d, buf, _B_D)
-    store(q, q_out, 0)
-
-
 @njit(_STREAM_SIG, error_model="numpy")
-def stream_step(buf, q_out, g, a, m, dt):
+def stream_step(b, g, a, m, dt):
     """One 9-D sample on the streaming buffer.
 
     Returns 0, or (nothing done) 2 when an input is not of length 3, 1 on NaN/inf or bad dt.
     """
     if g.shape[0] != 3 or a.shape[0] != 3 or m.shape[0] != 3:
         return 2
-    if not (_finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
+    if not (finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
         return 1
-    _stream_core(buf, q_out, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], True, dt)
+    step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], True, dt)
     return 0
 
 
 @njit(_STREAM_SIG_6D, error_model="numpy")
-def stream_step_6d(buf, q_out, g, a, dt):
+def stream_step_6d(b, g, a, dt):
     """One 6-D sample on the streaming buffer; status as :func:`stream_step`."""
     if g.shape[0] != 3 or a.shape[0] != 3:
         return 2
-    if not _finite_sample(g, a, dt):
+    if not finite_sample(g, a, dt):
         return 1
-    _stream_core(buf, q_out, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, False, dt)
+    step(b, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, False, dt)
     return 0
-
-
 
 
 def _stream_error(status, gyr, acc, mag, dt_s) -> str:
     if status == 2:
         return "update() takes one sample: gyr, acc (and mag) of shape (3,)"
     return non_finite_message(gyr, acc, mag, dt_s)
-_FLOAT64 = np.dtype(np.float64)
 
 
 def split_diagnostics(d: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
@@ -602,70 +776,45 @@ def batch(gyr, acc, mag, dt, params: PaperEkfParams):
 
 
 class PaperEkfStream:
-    """Streaming ``paper-ekf``: one sample per :meth:`update`, the same :func:`step`.
+    """Streaming ``paper-ekf``: one sample per :meth:`update`, the same functions as the batch.
 
-    State, coefficients and diagnostics live in one preallocated buffer; :meth:`update`
-    calls the compiled entry point of :func:`stream_step` directly (no type dispatch; the
-    only allocation is the returned (4,) array, which the kernel fills). Inputs must be 1-D
-    float64 arrays (the entry point checks neither dtype nor ndim; :class:`ahrskit.Estimator`
-    ensures both); other lengths and non-finite values raise ``ValueError``.
+    State, coefficients, diagnostics and the quaternion live in one preallocated buffer;
+    :meth:`update` calls the compiled entry point of :func:`stream_step` directly (no type
+    dispatch) and returns a copy of the quaternion. Inputs must be 1-D float64 arrays (the
+    entry point checks neither dtype nor ndim; :class:`ahrskit.Estimator` ensures both);
+    other lengths and non-finite values raise ``ValueError``.
     """
 
     def __init__(self, params: PaperEkfParams, dt_s: float) -> None:
         self._buf = np.zeros(BUFFER_SIZE)
         self._buf[_B_C:_B_D] = coefficients(params)
         self._s = self._buf[:_B_C]
+        self._q = self._buf[_B_Q:]
         self._step9 = compiled_entry(stream_step)
         self._step6 = compiled_entry(stream_step_6d)
 
     def update(self, gyr, acc, mag, dt_s):
         """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array."""
-        q = np.empty(4)
         if mag is None:
-            bad = self._step6(self._buf, q, gyr, acc, dt_s)
+            bad = self._step6(self._buf, gyr, acc, dt_s)
         else:
-            bad = self._step9(self._buf, q, gyr, acc, mag, dt_s)
+            bad = self._step9(self._buf, gyr, acc, mag, dt_s)
         if bad:
             raise ValueError(_stream_error(bad, gyr, acc, mag, dt_s))
-        return q
+        return self._q.copy()
 
     def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
-        """A closure ``update(gyr, acc, mag=None, dt=None)`` for :class:`ahrskit.Estimator`.
+        """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
 
-        One Python call per sample: 1-D float64 inputs (checked by ``ndim`` and ``dtype``,
-        attribute reads; the length and finiteness are checked in the kernel) go to the
-        compiled entry point; anything else goes to ``fallback`` (the Estimator's converting
-        path, which also words the errors).
+        See :func:`ahrskit.filters.base.fast_stream_update`.
         """
-        step9, step6, buf, empty = self._step9, self._step6, self._buf, np.empty
-        f64 = _FLOAT64
-
-        def update(gyr, acc, mag=None, dt=None):
-            if not uses_mag:
-                mag = None
-            try:
-                ok = (gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
-                      and (mag is None or (mag.ndim == 1 and mag.dtype is f64)))
-            except AttributeError:
-                ok = False
-            if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < math.inf)):
-                return fallback(gyr, acc, mag, dt)
-            q = empty(4)
-            if dt is None:
-                dt = dt_default_s
-            bad = step6(buf, q, gyr, acc, dt) if mag is None else step9(buf, q, gyr, acc, mag, dt)
-            if bad == 2:
-                return fallback(gyr, acc, mag, dt)  # raises the shape error
-            if bad:
-                raise ValueError(_stream_error(bad, gyr, acc, mag, dt))
-            return q
-
-        return update
+        return fast_stream_update(self._step9, self._step6, self._buf, self._q, dt_default_s,
+                                  uses_mag, fallback)
 
     @property
     def diagnostics(self) -> dict[str, float]:
         """Diagnostics of the last sample (as in ``Estimate.diagnostics``, one row)."""
-        d = self._buf[_B_D:]
+        d = self._buf[_B_D:_B_Q]
         return {"acc_roll": d[0], "acc_pitch": d[1], "mag_yaw": d[2], "sigma_att": d[3:6].copy()}
 
     def get_state(self):
