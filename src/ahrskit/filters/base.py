@@ -96,37 +96,35 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
     unchanged) or 2 (an input not of length 3). The closure is one Python call per sample:
     it sends 1-D float64 arrays (``ndim``/``dtype`` attribute reads; an entry point would
     misread any other layout) with a float ``dt`` in (0, inf) to the kernel and everything
-    else to ``fallback`` (the Estimator's converting path, which also words the errors), and
-    returns a copy of ``quat``.
+    else (lists, other dtypes, ``mag=None`` for a 9-D method, ``dt=None``) to ``fallback``
+    (the Estimator's converting path, which also words the errors), and returns a copy of
+    ``quat``.
     """
     copy, f64, inf = quat.copy, _FLOAT64, _INF
 
-    def update(gyr, acc, mag=None, dt=None):
+    def update(gyr, acc, mag=None, dt=dt_default_s):
+        # one flat test (a mag or dt of None, lists, other dtypes: all to fallback)
         try:
-            ok = (gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
-                  and (mag is None or (mag.ndim == 1 and mag.dtype is f64)))
+            if (gyr.ndim != 1 or acc.ndim != 1 or mag.ndim != 1 or gyr.dtype is not f64
+                    or acc.dtype is not f64 or mag.dtype is not f64 or type(dt) is not float
+                    or not 0.0 < dt < inf):
+                return fallback(gyr, acc, mag, dt)
         except AttributeError:
-            ok = False
-        if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < inf)):
             return fallback(gyr, acc, mag, dt)
-        if dt is None:
-            dt = dt_default_s
-        bad = step6(buf, gyr, acc, dt) if mag is None else step9(buf, gyr, acc, mag, dt)
+        bad = step9(buf, gyr, acc, mag, dt)
         if bad:
             if bad == 2:
                 return fallback(gyr, acc, mag, dt)
             raise ValueError(non_finite_message(gyr, acc, mag, dt))
         return copy()
 
-    def update_6d(gyr, acc, mag=None, dt=None):
+    def update_6d(gyr, acc, mag=None, dt=dt_default_s):
         try:
-            ok = gyr.ndim == 1 and acc.ndim == 1 and gyr.dtype is f64 and acc.dtype is f64
+            if (gyr.ndim != 1 or acc.ndim != 1 or gyr.dtype is not f64 or acc.dtype is not f64
+                    or type(dt) is not float or not 0.0 < dt < inf):
+                return fallback(gyr, acc, None, dt)
         except AttributeError:
-            ok = False
-        if not ok or not (dt is None or (type(dt) is float and 0.0 < dt < inf)):
             return fallback(gyr, acc, None, dt)
-        if dt is None:
-            dt = dt_default_s
         bad = step6(buf, gyr, acc, dt)
         if bad:
             if bad == 2:
