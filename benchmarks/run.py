@@ -6,6 +6,8 @@ Run ``make bench`` or ``.venv/bin/python benchmarks/run.py [--quick] [--json FIL
   path, validation included) and through the method's own batch kernel, best of k runs after
   a warm-up, on the same data; installed peers also through their own APIs (vqf
   ``VQF.updateBatch`` and ``offlineVQF``, imufusion's per-sample loop, ahrs' EKF on a slice);
+* **batch contest** — ``estimate`` of paper-ekf, mekf and mekf-smoother and vqf's own batch
+  APIs, timed in turn (round-robin, best of 3k rounds), for the goals table;
 * **stream** — µs per sample of ``Estimator.update`` (and of the method's raw
   ``stream.update``), best of k over many calls; vqf and imufusion through their own APIs;
 * **memory** — peak of the numpy allocations of one ``estimate`` call (tracemalloc);
@@ -280,6 +282,45 @@ def bench_peers_direct(data: dict[str, Any], cfg: Config) -> list[dict[str, Any]
     return rows
 
 
+def round_robin(loops: dict[str, Any], rounds: int) -> dict[str, float]:
+    """Best wall time (s) of each ``loop()``, run in turn ``rounds`` times after a warm-up.
+
+    Alternating the contestants makes a change of the machine's load hit all of them alike.
+    """
+    best = dict.fromkeys(loops, math.inf)
+    for loop in loops.values():
+        loop()
+    for _ in range(rounds):
+        for name, loop in loops.items():
+            t0 = time.perf_counter()
+            loop()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
+
+
+#: The batch contest of issue 5: ahrskit's filters against the peer each must beat.
+CONTEST_METHODS = ("paper-ekf", "mekf", "mekf-smoother")
+
+
+def bench_batch_contest(data: dict[str, Any], cfg: Config) -> list[dict[str, Any]]:
+    """``ahrskit.estimate`` of the contest methods and vqf's own batch APIs, round-robin."""
+    import ahrskit
+
+    g, a, m, hz = data["gyr"], data["acc"], data["mag"], data["rate_hz"]
+    loops = {name: functools.partial(ahrskit.estimate, g, a, m, rate_hz=hz, method=name)
+             for name in CONTEST_METHODS}
+    try:
+        from vqf import VQF, offlineVQF
+
+        loops["vqf VQF.updateBatch"] = lambda: VQF(1.0 / hz).updateBatch(g, a, m)
+        loops["vqf offlineVQF"] = lambda: offlineVQF(g, a, m, 1.0 / hz)
+    except ImportError:
+        pass
+    best = round_robin(loops, 3 * cfg.repeats)
+    return [{"method": name, "samples_per_s": rate(data["n"], t), "round_robin": True}
+            for name, t in best.items()]
+
+
 # ----------------------------------------------------------------------------- streaming
 
 
@@ -391,14 +432,8 @@ def bench_stream_contest(g, a, m, rate_hz, n_rows, cfg: Config) -> list[dict[str
         loops.update(peer_stream_loops(g, a, m, 1.0 / rate_hz))
     except Exception:  # a broken peer must not stop the benchmark
         pass
-    best = dict.fromkeys(loops, math.inf)
-    for loop in loops.values():
-        loop(min(n_rows, 200))  # warm-up
-    for _ in range(3 * cfg.repeats):
-        for name, loop in loops.items():
-            t0 = time.perf_counter()
-            loop(n_rows)
-            best[name] = min(best[name], time.perf_counter() - t0)
+    best = round_robin({k: functools.partial(loop, n_rows) for k, loop in loops.items()},
+                       3 * cfg.repeats)
     return [{"method": name, "calls": n_rows, "estimator_update_us": t / n_rows * 1e6,
              "round_robin": True} for name, t in best.items()]
 
@@ -547,6 +582,9 @@ def markdown(results: dict[str, Any]) -> str:
     for r in results["peers_direct"]:
         if "samples_per_s" in r:
             lines.append(f"| {r['peer']} | {fmt_rate(r['samples_per_s'])} | | |")
+    lines += ["", "| batch contest, round-robin, whole trial | samples/s |", "| --- | ---: |"]
+    lines += [f"| {r['method']} | {fmt_rate(r['samples_per_s'])} |"
+              for r in results.get("batch_contest", [])]
     lines += ["", "| streaming, one sample per call | Estimator.update | stream.update |",
               "| --- | ---: | ---: |"]
     for r in results["stream"]:
@@ -574,7 +612,41 @@ def markdown(results: dict[str, Any]) -> str:
     exps = [f"{k}: {v.get('exponent_n_ge_1e4'):.3f}" for k, v in sc["methods"].items()
             if v.get("exponent_n_ge_1e4") is not None]
     lines += ["", "Fitted exponent of time against N (N ≥ 10⁴): " + (", ".join(exps) or "–")]
+    if results.get("goals"):
+        lines += ["", "| issue 5 goal | measured | target | met |", "| --- | ---: | ---: | --- |"]
+        lines += [f"| {g['goal']} | {g['measured']} | {g['target']} | "
+                  f"{'yes' if g['met'] else 'NO'} |" for g in results["goals"]]
     return "\n".join(lines)
+
+
+def goals(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """Issue 5's targets, each from rows of the same round-robin contest."""
+    batch = {r["method"]: r["samples_per_s"] for r in results["batch_contest"]}
+    stream = {r["method"].split(" (")[0]: r["estimator_update_us"]
+              for r in results["stream"] if r.get("round_robin")}
+    rows = []
+
+    def ratio(what, ours, theirs, target):
+        if ours in batch and theirs in batch:
+            x = batch[ours] / batch[theirs]
+            rows.append({"goal": what, "measured": f"{x:.2f}×", "target": f"≥ {target}×",
+                         "met": x >= target})
+
+    ratio("paper-ekf batch / vqf online batch", "paper-ekf", "vqf VQF.updateBatch", 3.0)
+    ratio("mekf batch / vqf online batch", "mekf", "vqf VQF.updateBatch", 1.0)
+    ratio("mekf-smoother batch / vqf offline", "mekf-smoother", "vqf offlineVQF", 1.0)
+    peers = [v for k, v in stream.items() if k in ("vqf", "imufusion")]
+    for name in SCALING_METHODS:
+        if name in stream and peers:
+            rows.append({"goal": f"{name} streaming µs / fastest peer", "measured":
+                         f"{stream[name]:.2f} / {min(peers):.2f} µs", "target": "below",
+                         "met": stream[name] < min(peers)})
+    for name, res in results["scaling"]["methods"].items():
+        e = res.get("exponent_n_ge_1e4")
+        if e is not None:
+            rows.append({"goal": f"{name} time ∝ N^e", "measured": f"e = {e:.3f}",
+                         "target": "0.9–1.1", "met": 0.9 <= e <= 1.1})
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -601,13 +673,15 @@ def main(argv: list[str] | None = None) -> int:
     log(f"[{time.perf_counter() - t0:6.1f} s] startup ...")
     results["startup"] = bench_startup(cfg)
     sections = [("batch", bench_batch), ("peers_direct", bench_peers_direct),
-                ("stream", bench_stream), ("scaling", bench_scaling)]
+                ("batch_contest", bench_batch_contest), ("stream", bench_stream),
+                ("scaling", bench_scaling)]
     for key, fn in sections:
         log(f"[{time.perf_counter() - t0:6.1f} s] {key} ...")
         results[key] = fn(data, cfg)
     results["scaling"]["plot"] = None if args.no_plot else plot_scaling(
         results["scaling"], args.out / "scaling.png")
     results["machine"]["load_avg_1_5_15_end"] = [round(x, 2) for x in os.getloadavg()]
+    results["goals"] = goals(results)
     results["elapsed_s"] = time.perf_counter() - t0
     table = markdown(results)
     log(table)

@@ -23,8 +23,8 @@ def test_quick_benchmark_reports_every_field(tmp_path):
         check=True, capture_output=True, text=True, timeout=120,
     )
     res = json.loads(out.read_text())
-    assert set(res) >= {"machine", "config", "data", "batch", "peers_direct", "stream",
-                        "scaling", "startup", "elapsed_s"}
+    assert set(res) >= {"machine", "config", "data", "batch", "peers_direct", "batch_contest",
+                        "stream", "scaling", "startup", "goals", "elapsed_s"}
     assert {"cpu", "cores", "load_avg_1_5_15", "load_avg_1_5_15_end", "versions"} <= set(
         res["machine"])
     assert res["data"]["n"] == 2000
@@ -42,3 +42,10 @@ def test_quick_benchmark_reports_every_field(tmp_path):
     assert len(scaling["methods"]["paper-ekf"]["seconds"]) == 1
     assert (tmp_path / "scaling.png").is_file()
     assert "| paper-ekf |" in table.read_text()
+    # the goals table: one row per issue-5 target, each from the same round-robin runs
+    contest = {r["method"] for r in res["batch_contest"]}
+    assert {"paper-ekf", "mekf", "mekf-smoother"} <= contest
+    goals = [g["goal"] for g in res["goals"]]
+    assert "paper-ekf batch / vqf online batch" in goals
+    assert all(isinstance(g["met"], bool) for g in res["goals"])
+    assert "| issue 5 goal |" in table.read_text()
