@@ -21,8 +21,9 @@ place, tested against numpy on 10⁶ points in ``tests/test_fastmath.py``):
 The polynomials :math:`S, C, A` (degrees 5, 5, 10 in :math:`z = t^2`) are Chebyshev
 interpolants of the Taylor series of the remainders, computed in extended precision by
 ``benchmarks/fit_fastmath.py`` (it prints the coefficients below and their error,
-< 3·10⁻¹⁷ relative). They are evaluated with Estrin's scheme: a filter step is a chain of
-such calls, so their latency, not their flop count, matters. No ``%``/``fmod`` anywhere.
+< 3·10⁻¹⁷ relative). They are evaluated with Estrin's scheme in explicit fused
+multiply-adds (:func:`fma`): a filter step is a chain of such calls, so their latency, not
+their flop count, matters. No ``%``/``fmod`` anywhere.
 
 Callers must be compiled with ``error_model="numpy"``: numba's default ("python") guards
 every float division with a zero test, which made these functions 4× slower. After editing
@@ -44,9 +45,10 @@ from __future__ import annotations
 import math
 from decimal import Decimal, getcontext
 
-from ahrskit._jit import njit
+from ahrskit._jit import JIT_DISABLED, njit
 
-__all__ = ["fast_asin", "fast_atan2", "fast_atan2_inline", "fast_sincos", "fast_sincos_inline"]
+__all__ = ["fast_asin", "fast_atan2", "fast_atan2_inline", "fast_sincos", "fast_sincos_inline",
+           "fma"]
 
 # --- coefficients printed by benchmarks/fit_fastmath.py (ascending powers of z = r²) ---
 _SIN_Z = (-0.16666666666666666, 0.008333333333330943, -0.0001984126983674967,
@@ -90,6 +92,36 @@ SINCOS_MAX_ARG = 1.0e6
 _INF = math.inf
 
 
+if JIT_DISABLED:
+
+    def fma(a, b, c):
+        """``a * b + c`` (plain Python, with JIT off: two roundings, not one)."""
+        return a * b + c
+
+else:
+    from llvmlite import ir
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fma(typingctx, a, b, c):
+        """``a * b + c`` with one rounding (LLVM's ``llvm.fma.f64``: one instruction on x86-64
+        with FMA and on ARM64; exact in software elsewhere).
+
+        Explicit, unlike fast-math contraction: the same code gives the same bits however it
+        is inlined, so batch and streaming paths agree. A multiply-add in a polynomial has
+        half the latency of a multiply then an add.
+        """
+        sig = types.float64(types.float64, types.float64, types.float64)
+
+        def codegen(context, builder, signature, args):
+            d = ir.DoubleType()
+            fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d] * 3))
+            return builder.call(fn, args)
+
+        return sig, codegen
+
+
 @njit(error_model="numpy")
 def fast_sincos(x):
     """``(sin x, cos x)`` of ``x`` in rad, ≤ 2 ulp for |x| < 10⁶ (NaN beyond).
@@ -115,12 +147,12 @@ def fast_sincos(x):
     z = r * r
     z2 = z * z
     # Estrin's scheme: the bracketed terms are independent (a short dependency chain)
-    ps = (S0 + S1 * z) + z2 * ((S2 + S3 * z) + z2 * (S4 + S5 * z))
-    pc = (C0 + C1 * z) + z2 * ((C2 + C3 * z) + z2 * (C4 + C5 * z))
-    s = r + r * z * ps
+    ps = fma(z2, fma(z2, fma(S5, z, S4), fma(S3, z, S2)), fma(S1, z, S0))
+    pc = fma(z2, fma(z2, fma(C5, z, C4), fma(C3, z, C2)), fma(C1, z, C0))
+    s = fma(r * z, ps, r)
     if r == 0.0:
         s = r  # keep the sign of zero: sin(-0) = -0
-    c = (1.0 - 0.5 * z) + z2 * pc
+    c = fma(z2, pc, fma(-0.5, z, 1.0))
     # quadrant k mod 4: (s, c), (c, -s), (-s, -c), (-c, s), as selects rather than branches
     odd = (k & 1) == 1
     sin_sign = 1.0 - float(k & 2)
@@ -156,10 +188,10 @@ def fast_atan2(y, x):
     z2 = z * z
     z4 = z2 * z2
     # Estrin's scheme (latency ~4 multiply-adds instead of 10)
-    low = (A0 + A1 * z) + z2 * (A2 + A3 * z)
-    mid = (A4 + A5 * z) + z2 * (A6 + A7 * z)
-    high = (A8 + A9 * z) + z2 * A10
-    a = t + t * z * (low + z4 * (mid + z4 * high))
+    low = fma(z2, fma(A3, z, A2), fma(A1, z, A0))
+    mid = fma(z2, fma(A7, z, A6), fma(A5, z, A4))
+    high = fma(z2, A10, fma(A9, z, A8))
+    a = fma(t * z, fma(z4, fma(z4, high, mid), low), t)
     # result = base ± a with base in {0, π/4, π/2, 3π/4, π} (head + tail): one final rounding
     if middle:
         base_hi, base_lo = _PIO4_HI, _PIO4_LO
