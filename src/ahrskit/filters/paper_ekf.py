@@ -523,21 +523,31 @@ def initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag):
 
 
 @njit(inline="always", error_model="numpy")
-def load_tilt(s, o):
-    """The tilt tuple of a state array starting at ``o``."""
-    return (s[o + _S_ROLL], s[o + _S_PITCH], s[o + _S_P00], s[o + _S_P01], s[o + _S_P11],
-            s[o + _S_SR], s[o + _S_CR], s[o + _S_SP], s[o + _S_CP], s[o + _S_SHR],
-            s[o + _S_CHR], s[o + _S_SHP], s[o + _S_CHP])
+def load_state(s):
+    """The state array (STATE_SIZE floats from index 0) as a tuple."""
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], s[12],
+            s[13], s[14], s[15])
 
 
 @njit(inline="always", error_model="numpy")
-def store_state(t, yaw, py, s, o):
-    """Write the tilt tuple, ψ and P_ψ into the state array at ``o`` (and mark it started)."""
-    s[o + _S_ROLL], s[o + _S_PITCH] = t[0], t[1]
-    s[o + _S_P00], s[o + _S_P01], s[o + _S_P11] = t[2], t[3], t[4]
-    s[o + _S_SR], s[o + _S_CR], s[o + _S_SP], s[o + _S_CP] = t[5], t[6], t[7], t[8]
-    s[o + _S_SHR], s[o + _S_CHR], s[o + _S_SHP], s[o + _S_CHP] = t[9], t[10], t[11], t[12]
-    s[o + _S_YAW], s[o + _S_PY], s[o + _S_INIT] = yaw, py, 1.0
+def tilt_of_state(st):
+    """The tilt tuple (:func:`tilt_tuple`) of a state tuple."""
+    return (st[_S_ROLL], st[_S_PITCH], st[_S_P00], st[_S_P01], st[_S_P11], st[_S_SR],
+            st[_S_CR], st[_S_SP], st[_S_CP], st[_S_SHR], st[_S_CHR], st[_S_SHP], st[_S_CHP])
+
+
+@njit(inline="always", error_model="numpy")
+def state_of(t, yaw, py):
+    """The state tuple (layout ``_S_*``, started) of a tilt tuple, ψ and P_ψ."""
+    return (t[0], t[1], yaw, t[2], t[3], t[4], py, 1.0, t[5], t[6], t[7], t[8], t[9], t[10],
+            t[11], t[12])
+
+
+@njit(error_model="numpy")
+def store_state(st, s):
+    """Write a state tuple into the state array ``s``."""
+    for i in range(STATE_SIZE):
+        s[i] = st[i]
 
 
 @njit(inline="always", error_model="numpy")
@@ -551,7 +561,7 @@ def load_coefficients(c, o):
 def refresh_cache(s):
     """Recompute the trigonometric cache of a state array from its angles (after set_state)."""
     t = tilt_tuple(s[_S_ROLL], s[_S_PITCH], s[_S_P00], s[_S_P01], s[_S_P11])
-    store_state(t, s[_S_YAW], s[_S_PY], s, 0)
+    store_state(state_of(t, s[_S_YAW], s[_S_PY]), s)
 
 
 # --- batch: passes over blocks ---------------------------------------------------------------
@@ -667,7 +677,8 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
     """
     cf = load_coefficients(c, 0)
     w = np.empty((_W_ROWS, BLOCK))
-    t, yaw, py, started = load_tilt(s, 0), s[_S_YAW], s[_S_PY], s[_S_INIT] != 0.0
+    st = load_state(s)
+    t, yaw, py, started = tilt_of_state(st), st[_S_YAW], st[_S_PY], st[_S_INIT] != 0.0
     for i0 in range(0, gyr.shape[0], BLOCK):
         m = min(BLOCK, gyr.shape[0] - i0)
         prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out)
@@ -681,7 +692,7 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
         yaw, py = heading_pass(yaw, py, has_mag, i0, m, w, d_out)
         output_pass(i0, m, w, q_out, d_out)
     if started:
-        store_state(t, yaw, py, s, 0)
+        store_state(state_of(t, yaw, py), s)
 
 
 # --- streaming: one sample -------------------------------------------------------------------
@@ -696,18 +707,18 @@ _STREAM_SIG_6D = "int64(float64[::1], float64[:], float64[:], float64)"
 
 
 @njit(inline="always", error_model="numpy")
-def step(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
-    """One sample of ``paper-ekf`` on the streaming buffer ``b`` (state, coefficients, outputs).
+def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
+    """One sample of ``paper-ekf``: the functions of :func:`run`, in its order, on tuples.
 
-    Eq. 4–5, EKF1, the yaw increment, eq. 6–8, EKF2, the quaternion: the functions of
-    :func:`run`, in its order.
+    Eq. 4–5, EKF1, the yaw increment, eq. 6–8, EKF2, the quaternion. ``st`` is the state and
+    ``cf`` the coefficients as tuples; returns (new state, quaternion (w, x, y, z),
+    diagnostics (φ_a, θ_a, ψ_m, σ_φ, σ_θ, σ_ψ)).
     """
-    cf = load_coefficients(b, _B_C)
     acc_roll, acc_pitch, weight = tilt_measurement(ax, ay, az)
-    if b[_S_INIT] == 0.0:
+    if st[_S_INIT] == 0.0:
         t, yaw, py = initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag)
     else:
-        t, yaw, py = load_tilt(b, 0), b[_S_YAW], b[_S_PY]
+        t, yaw, py = tilt_of_state(st), st[_S_YAW], st[_S_PY]
     exact = cf[_C_EXACT] != 0.0
     q, ra, r_roll, rm = measurement_noise(cf, dt, weight)
     dq = rotation_step(gx * dt, gy * dt, gz * dt) if exact else (1.0, 0.0, 0.0, 0.0)
@@ -718,11 +729,9 @@ def step(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     if has_mag:
         mag_yaw = heading_measurement(t[9], t[10], t[11], t[12], mx, my, mz, cf[_C_DECL])
     yaw, py = heading_step(yaw, py, q, rm, dyaw, mag_yaw, has_mag)
-    store_state(t, yaw, py, b, 0)
-    b[_B_Q], b[_B_Q + 1], b[_B_Q + 2], b[_B_Q + 3] = output_quaternion(t[9], t[10], t[11],
-                                                                       t[12], yaw)
-    b[_B_D], b[_B_D + 1], b[_B_D + 2] = acc_roll, acc_pitch, mag_yaw
-    b[_B_D + 3], b[_B_D + 4], b[_B_D + 5] = math.sqrt(t[2]), math.sqrt(t[4]), math.sqrt(py)
+    quat = output_quaternion(t[9], t[10], t[11], t[12], yaw)
+    diag = (acc_roll, acc_pitch, mag_yaw, math.sqrt(t[2]), math.sqrt(t[4]), math.sqrt(py))
+    return state_of(t, yaw, py), quat, diag
 
 
 @njit(inline="always", error_model="numpy")
@@ -730,6 +739,16 @@ def finite_sample(g, a, dt):
     """Whether gyr and acc are finite and 0 < dt < inf."""
     return (math.isfinite(g[0] + g[1] + g[2]) and math.isfinite(a[0] + a[1] + a[2])
             and dt > 0.0 and dt < math.inf)
+
+
+@njit(inline="always", error_model="numpy")
+def store_stream_outputs(st, quat, diag, b):
+    """State, quaternion and diagnostics into the streaming buffer (straight-line stores:
+    a loop or a branch around array arguments makes numba count references)."""
+    (b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8], b[9], b[10], b[11], b[12], b[13],
+     b[14], b[15]) = st
+    b[_B_Q], b[_B_Q + 1], b[_B_Q + 2], b[_B_Q + 3] = quat
+    b[_B_D], b[_B_D + 1], b[_B_D + 2], b[_B_D + 3], b[_B_D + 4], b[_B_D + 5] = diag
 
 
 @njit(_STREAM_SIG, error_model="numpy")
@@ -742,7 +761,9 @@ def stream_step(b, g, a, m, dt):
         return 2
     if not (finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
         return 1
-    step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], True, dt)
+    st, quat, diag = step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2], a[0],
+                          a[1], a[2], m[0], m[1], m[2], True, dt)
+    store_stream_outputs(st, quat, diag, b)
     return 0
 
 
@@ -753,7 +774,9 @@ def stream_step_6d(b, g, a, dt):
         return 2
     if not finite_sample(g, a, dt):
         return 1
-    step(b, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, False, dt)
+    st, quat, diag = step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2], a[0],
+                          a[1], a[2], 0.0, 0.0, 0.0, False, dt)
+    store_stream_outputs(st, quat, diag, b)
     return 0
 
 
