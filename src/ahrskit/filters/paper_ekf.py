@@ -50,6 +50,7 @@ Diagnostics (``Estimate.diagnostics``): ``acc_roll``, ``acc_pitch`` (N,) rad, eq
 from __future__ import annotations
 
 import math
+import types
 from dataclasses import dataclass
 
 import numpy as np
@@ -734,6 +735,39 @@ def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     return state_of(t, yaw, py), quat, diag
 
 
+def _scalar_twins(names: tuple[str, ...]) -> dict:
+    """The namespace of the one-sample streaming step: inline helpers compiled cheaply.
+
+    Inlined into a vectorised pass, ``fast_atan2_inline``/``fast_sincos_inline`` make the
+    loop SIMD; inlined nine times into one scalar step they cost ~20 s of compilation. The
+    twins are the same Python functions (``names``, and everything they call) compiled
+    against :func:`fast_atan2`/:func:`fast_sincos` (calls): the same arithmetic in the same
+    order, so the same bits (``tests/test_paper_ekf.py``: batch == stream).
+    """
+    ns = dict(globals(), fast_atan2_inline=fast_atan2, fast_sincos_inline=fast_sincos)
+    for name in names:
+        py = getattr(ns[name], "py_func", ns[name])
+        ns[name] = njit(inline="always", error_model="numpy", cache=False)(types.FunctionType(
+            py.__code__, ns, py.__name__, py.__defaults__, py.__closure__))
+    return ns
+
+
+def _scalar_step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
+    return step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt)
+
+
+_STEP_SIG = (f"Tuple((UniTuple(float64, {STATE_SIZE}), UniTuple(float64, 4), "
+             f"UniTuple(float64, {DIAG_SIZE})))(UniTuple(float64, {STATE_SIZE}), "
+             f"UniTuple(float64, {COEF_SIZE}), {', '.join(['float64'] * 9)}, boolean, float64)")
+_SCALAR = _scalar_twins(("tilt_measurement", "rotation_step", "exact_tilt_rotation",
+                         "predict_tilt", "tilt_tuple", "tilt_step", "yaw_increment",
+                         "heading_measurement", "output_quaternion", "step"))
+#: :func:`step` with the fast functions called, not inlined (see :func:`_scalar_twins`),
+#: compiled once for both streaming entry points.
+scalar_step = njit(_STEP_SIG, error_model="numpy")(
+    types.FunctionType(_scalar_step.__code__, _SCALAR, "scalar_step"))
+
+
 @njit(inline="always", error_model="numpy")
 def finite_sample(g, a, dt):
     """Whether gyr and acc are finite and 0 < dt < inf."""
@@ -761,8 +795,8 @@ def stream_step(b, g, a, m, dt):
         return 2
     if not (finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
         return 1
-    st, quat, diag = step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2], a[0],
-                          a[1], a[2], m[0], m[1], m[2], True, dt)
+    st, quat, diag = scalar_step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2],
+                                 a[0], a[1], a[2], m[0], m[1], m[2], True, dt)
     store_stream_outputs(st, quat, diag, b)
     return 0
 
@@ -774,8 +808,8 @@ def stream_step_6d(b, g, a, dt):
         return 2
     if not finite_sample(g, a, dt):
         return 1
-    st, quat, diag = step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2], a[0],
-                          a[1], a[2], 0.0, 0.0, 0.0, False, dt)
+    st, quat, diag = scalar_step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2],
+                                 a[0], a[1], a[2], 0.0, 0.0, 0.0, False, dt)
     store_stream_outputs(st, quat, diag, b)
     return 0
 
