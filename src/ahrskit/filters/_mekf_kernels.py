@@ -28,6 +28,10 @@ import numpy as np
 from ahrskit._jit import njit
 
 NX = 8  # error-state dimension
+#: Nominal state kept per sample: q (4), b (3), v (2).
+NS = 9
+#: Covariance kept per sample: the upper triangle, packed row by row (36).
+NP = NX * (NX + 1) // 2
 
 # Coefficient slots (physical values in the forms the kernel uses; Δt enters per step).
 (
@@ -72,8 +76,9 @@ W_A_MREF = W_DT + 2  # magnetic reference low-pass gain
 W_A_MCAND = W_DT + 3  # candidate field low-pass gain (1 s)
 W_RV = W_DT + 4  # velocity measurement variance σ_v²/Δt
 W_RB = W_DT + 5  # rest gyro-as-bias measurement variance
-B_Q = W_DT + 6  # 4: streaming output, quaternion
-B_D = B_Q + 4  # DIAG_SIZE: streaming output, diagnostics
+B_XP = W_DT + 6  # NS: prior nominal state of this step (q, b, v after propagation)
+B_Q = B_XP + NS  # 4: output of this step, quaternion
+B_D = B_Q + 4  # DIAG_SIZE: output of this step, diagnostics (B_Q and B_D are contiguous)
 
 # Diagnostic slots of one step.
 D_BIAS = 0  # 3
@@ -131,18 +136,63 @@ def rotvec_half(a2):
 
 
 @part
+def atan_series(t):
+    r""":math:`\arctan t = \sum_k (-1)^k t^{2k+1}/(2k+1)` to :math:`t^{21}` for
+    :math:`|t| ≤ 1/8` (truncation < 10⁻²⁰ relative)."""
+    z = t * t
+    p = (1.0 - z * (1.0 / 3.0 - z * (1.0 / 5.0 - z * (1.0 / 7.0 - z * (
+        1.0 / 9.0 - z * (1.0 / 11.0 - z * (1.0 / 13.0 - z * (1.0 / 15.0 - z * (
+            1.0 / 17.0 - z * (1.0 / 19.0 - z * (1.0 / 21.0)))))))))))
+    return t * p
+
+
+@part
 def atan2_small(y, x):
     r"""``atan2(y, x)``; for :math:`x > 0, |y| ≤ x/8` (a heading innovation, a smoother
-    correction) by the series :math:`\arctan t = \sum_k (-1)^k t^{2k+1}/(2k+1)`,
-    :math:`t = y/x`, to :math:`t^{21}` (truncation < 10⁻²⁰ relative); else libm."""
+    correction) by :func:`atan_series` of :math:`t = y/x`; else libm."""
     if x > 0.0 and abs(y) <= 0.125 * x:
-        t = y / x
-        z = t * t
-        p = (1.0 - z * (1.0 / 3.0 - z * (1.0 / 5.0 - z * (1.0 / 7.0 - z * (
-            1.0 / 9.0 - z * (1.0 / 11.0 - z * (1.0 / 13.0 - z * (1.0 / 15.0 - z * (
-                1.0 / 17.0 - z * (1.0 / 19.0 - z * (1.0 / 21.0)))))))))))
-        return t * p
+        return atan_series(y / x)
     return math.atan2(y, x)
+
+
+#: Base points :math:`c` of :func:`atan2_right` (exact), their arctangents, and the ratios
+#: :math:`t` beyond which the next base point is taken (tangents of the midpoints in angle,
+#: so that :math:`|u| ≤ 0.124`).
+_ATAN_C1, _ATAN_C2, _ATAN_C3 = 0.25, 0.5, 0.75
+_ATAN_A1, _ATAN_A2, _ATAN_A3 = (0.24497866312686414, 0.4636476090008061, 0.6435011087932844)
+_ATAN_T1, _ATAN_T2, _ATAN_T3, _ATAN_T4 = 0.1231, 0.3698, 0.6199, 0.8660
+_PI_4 = math.pi / 4.0
+_PI_2 = math.pi / 2.0
+
+
+@part
+def atan2_right(y, x):
+    r"""``atan2(y, x)`` for :math:`x ≥ 0` (the dip), call-free (a libm call spills every
+    live register of the step).
+
+    With :math:`l ≤ h` the smaller and larger of :math:`|y|, x`: :math:`\arctan(l/h) =
+    \arctan c + \arctan u`, :math:`u = (l - ch)/(h + cl)` for the base point
+    :math:`c ∈ \{0, ¼, ½, ¾, 1\}` nearest in angle (:func:`atan_series` of :math:`|u| ≤ 1/8`),
+    then :math:`π/2 -` that if :math:`|y| > x`, with the sign of :math:`y`. Within 2 ulp of
+    libm for finite input (tested); ``atan2(±0, 0) = ±0``, NaN in, NaN out.
+    """
+    ay = abs(y)
+    lo, hi = (ay, x) if ay <= x else (x, ay)
+    if not hi > 0.0:
+        return y if hi == 0.0 else y + x  # (±0, 0) -> ±0; NaN in, NaN out
+    c, base = 0.0, 0.0
+    if lo > _ATAN_T1 * hi:
+        c, base = _ATAN_C1, _ATAN_A1
+    if lo > _ATAN_T2 * hi:
+        c, base = _ATAN_C2, _ATAN_A2
+    if lo > _ATAN_T3 * hi:
+        c, base = _ATAN_C3, _ATAN_A3
+    if lo > _ATAN_T4 * hi:
+        c, base = 1.0, _PI_4
+    a = base + atan_series((lo - c * hi) / (hi + c * lo))
+    if ay > x:
+        a = _PI_2 - a
+    return math.copysign(a, y)
 
 
 @part
@@ -208,7 +258,7 @@ def heading_into(r, ro, mx, my, mz, out, oo):
     bh = math.sqrt(bh2)
     out[oo] = atan2_small(ex, ey)
     out[oo + 1] = math.sqrt(bh2 + ez * ez)
-    out[oo + 2] = math.atan2(-ez, bh)
+    out[oo + 2] = atan2_right(-ez, bh)
     out[oo + 3] = bh
     if bh > 0.0:
         f = -ez / bh2
@@ -326,23 +376,37 @@ def propagate_upper(b, qg, qb, qa, dt):
 
 
 @part
+def rank1_row(b, a, ka, frozen):
+    r"""Row ``a`` of the upper triangle: :math:`P_{aj} -= k_a c_j` for :math:`j ≥ a`, except
+    where both ``a`` and ``j`` are frozen (``a`` a constant at each call: unrolled)."""
+    fa = (frozen >> a) & 1
+    for j in range(a, NX):
+        if not (fa and (frozen >> j) & 1):
+            b[S_P + 8 * a + j] -= ka * b[W_COL + j]
+
+
+@part
 def rank1_update(b, s, nu, frozen):
     r"""Scalar update with the column :math:`c = PH^\top` at ``W_COL`` and :math:`S` = ``s``.
 
     ``dx += K ν`` with :math:`K = Dc/S` (``D`` zeroes the rows in the bit mask ``frozen``);
     the Joseph-form covariance of that gain, :math:`P - Kc^\top - cK^\top + SKK^\top`, is
-    :math:`P - cc^\top/S` except on the frozen×frozen block, which stays unchanged.
+    :math:`P - cc^\top/S` except on the frozen×frozen block, which stays unchanged. The rows
+    are written out (:func:`rank1_row`) so that every index is a constant: LLVM does not
+    unroll the triangular double loop by itself.
     """
     inv = 1.0 / s
     for a in range(NX):
         if not (frozen >> a) & 1:
             b[W_DX + a] += b[W_COL + a] * inv * nu
-    for a in range(NX):
-        ka = b[W_COL + a] * inv
-        fa = (frozen >> a) & 1
-        for j in range(a, NX):
-            if not (fa and (frozen >> j) & 1):
-                b[pidx(a, j)] -= ka * b[W_COL + j]
+    rank1_row(b, 0, b[W_COL] * inv, frozen)
+    rank1_row(b, 1, b[W_COL + 1] * inv, frozen)
+    rank1_row(b, 2, b[W_COL + 2] * inv, frozen)
+    rank1_row(b, 3, b[W_COL + 3] * inv, frozen)
+    rank1_row(b, 4, b[W_COL + 4] * inv, frozen)
+    rank1_row(b, 5, b[W_COL + 5] * inv, frozen)
+    rank1_row(b, 6, b[W_COL + 6] * inv, frozen)
+    rank1_row(b, 7, b[W_COL + 7] * inv, frozen)
 
 
 @part
@@ -457,7 +521,7 @@ def inject(b):
         b[W_DX + i] = 0.0
 
 
-@kernel
+@part
 def initialise(b, ax, ay, az, mx, my, mz, has_mag):
     """Tilt from the accelerometer (shortest arc a → e_z), heading from the magnetometer."""
     n = math.sqrt(ax * ax + ay * ay + az * az)
@@ -568,7 +632,7 @@ def period_constants(b, dt):
         b[W_RB] = b[B_C + C_RREST] / dt
 
 
-@kernel
+@part
 def predict(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     """Propagation part of :func:`step` (initialises on the first call).
 
@@ -593,18 +657,18 @@ def predict(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     propagate_upper(b, qg, b[B_C + C_QB], b[B_C + C_QA], dt)
 
 
-@kernel
-def correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, q_out, d_out, k):
-    """Measurement part of :func:`step`: rest/bias, velocity (tilt), heading; writes row
-    ``k`` of ``q_out`` (N, 4) and ``d_out`` (N, DIAG_SIZE)."""
+@part
+def correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
+    """Measurement part of :func:`step`: rest/bias, velocity (tilt), heading; writes the
+    outputs at ``B_Q``, ``B_D``."""
     # rest: the gyro measures the bias (the velocity is not tightened: a constant
     # acceleration, e.g. in a vehicle, looks like rest to the detector)
     rest = rest_detect(b, gx, gy, gz, ax, ay, az, dt)
     if rest:
         rb = b[W_RB]
-        unit_update(b, 3, gx - b[S_B], rb, 0)
-        unit_update(b, 4, gy - b[S_B + 1], rb, 0)
-        unit_update(b, 5, gz - b[S_B + 2], rb, 0)
+        g = (gx, gy, gz)
+        for i in range(3):  # one inlined copy of the update (compile time)
+            unit_update(b, 3 + i, g[i] - b[S_B + i], rb, 0)
     rv = b[W_RV]
     # tilt: bounded velocity
     v0, v1 = b[S_V], b[S_V + 1]
@@ -612,8 +676,9 @@ def correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, q_out, d_out, k)
     acc_rejected = speed2 > b[B_C + C_VREF2]
     if acc_rejected:
         rv *= speed2 / b[B_C + C_VREF2]
-    unit_update(b, 6, -v0, rv, FROZEN_BY_VEL)
-    unit_update(b, 7, -v1, rv, FROZEN_BY_VEL)
+    v = (v0, v1)
+    for i in range(2):
+        unit_update(b, 6 + i, -v[i], rv, FROZEN_BY_VEL)
     # heading
     disturbed = False
     innov = math.nan
@@ -636,37 +701,50 @@ def correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, q_out, d_out, k)
             innov = b[z] - (h0 * b[W_DX] + h1 * b[W_DX + 1] + b[W_DX + 2])
             heading_unit_update(b, h0, h1, b[z], rm, FROZEN_BY_MAG)
     inject(b)
-    write_outputs(b, rest, acc_rejected, disturbed, innov, has_mag, q_out, d_out, k)
+    write_outputs(b, rest, acc_rejected, disturbed, innov, has_mag)
 
 
 @part
-def write_outputs(b, rest, acc_rejected, disturbed, innov, has_mag, q_out, d_out, k):
-    """Quaternion and diagnostics of this step into row ``k``."""
+def write_outputs(b, rest, acc_rejected, disturbed, innov, has_mag):
+    """Quaternion and diagnostics of this step into ``b[B_Q:B_Q+4]``, ``b[B_D:B_D+DIAG_SIZE]``."""
     for i in range(4):
-        q_out[k, i] = b[S_Q + i]
+        b[B_Q + i] = b[S_Q + i]
     for i in range(3):
-        d_out[k, D_BIAS + i] = b[S_B + i]
-        d_out[k, D_SIG + i] = math.sqrt(max(b[pidx(i, i)], 0.0))
-    d_out[k, D_REST] = 1.0 if rest else 0.0
-    d_out[k, D_ACCREJ] = 1.0 if acc_rejected else 0.0
-    d_out[k, D_MAGDIST] = 1.0 if disturbed else 0.0
-    d_out[k, D_VEL] = b[S_V]
-    d_out[k, D_VEL + 1] = b[S_V + 1]
-    d_out[k, D_INNM] = innov
-    d_out[k, D_MREF] = b[S_MREF_N] if has_mag else math.nan
-    d_out[k, D_MREF + 1] = b[S_MREF_D] if has_mag else math.nan
+        b[B_D + D_BIAS + i] = b[S_B + i]
+        b[B_D + D_SIG + i] = math.sqrt(max(b[pidx(i, i)], 0.0))
+    b[B_D + D_REST] = 1.0 if rest else 0.0
+    b[B_D + D_ACCREJ] = 1.0 if acc_rejected else 0.0
+    b[B_D + D_MAGDIST] = 1.0 if disturbed else 0.0
+    b[B_D + D_VEL] = b[S_V]
+    b[B_D + D_VEL + 1] = b[S_V + 1]
+    b[B_D + D_INNM] = innov
+    b[B_D + D_MREF] = b[S_MREF_N] if has_mag else math.nan
+    b[B_D + D_MREF + 1] = b[S_MREF_D] if has_mag else math.nan
 
 
-@part
-def step(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, q_out, d_out, k):
-    """One sample of ``mekf``: :func:`predict` then :func:`correct`.
+@kernel
+def step(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
+    """One sample of ``mekf`` on the buffer ``b``: :func:`predict`, then :func:`correct`.
 
-    ``b`` buffer (BUFFER_SIZE,: state | coefficients | work); gyro rad/s, acc m/s², mag µT
-    (ignored unless ``has_mag``), ``dt`` s; writes row ``k`` of ``q_out`` (N, 4) and
-    ``d_out`` (N, DIAG_SIZE).
+    ``b`` (BUFFER_SIZE,: state | coefficients | work | outputs); gyro rad/s, acc m/s², mag
+    µT (ignored unless ``has_mag``), ``dt`` s. Leaves the prior nominal state at ``B_XP``
+    and the outputs at ``B_Q``, ``B_D``. The one compiled step of the batch loop, the
+    smoother's forward pass and the streaming entry points (all of it inlined here, so no
+    array is passed on inside the step: no reference counting).
     """
     predict(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt)
-    correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, q_out, d_out, k)
+    for a in range(NS):
+        b[B_XP + a] = b[a]
+    correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt)
+
+
+@kernel
+def copy_outputs(b, q_out, d_out, k):
+    """The outputs of the last :func:`step` into row ``k`` of ``q_out`` (N, 4), ``d_out``."""
+    for i in range(4):
+        q_out[k, i] = b[B_Q + i]
+    for i in range(DIAG_SIZE):
+        d_out[k, i] = b[B_D + i]
 
 
 @kernel
@@ -690,7 +768,8 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
     for i in range(gyr.shape[0]):
         j = i if has_mag else 0
         step(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i], q_out, d_out, i)
+             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
+        copy_outputs(b, q_out, d_out, i)
     mirror_covariance(b, S_P)
     for i in range(STATE_SIZE):
         s[i] = b[i]
@@ -729,13 +808,10 @@ def stream_step(b, g, a, m, dt):
         bad = 1
     if bad != 0:
         return bad
-    q_out = b[B_Q:B_Q + 4].reshape((1, 4))
-    d_out = b[B_D:B_D + DIAG_SIZE].reshape((1, DIAG_SIZE))
-    # runtime (not literal) flag and row: the same compiled predict/correct as the batch loop
-    # (a literal True or 0 would compile them once more)
+    # a runtime (not literal) flag: the same compiled step as the batch loop (a literal
+    # True would compile it once more)
     has_mag = m.shape[0] == 3
-    step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], has_mag, dt, q_out, d_out,
-         bad)
+    step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], has_mag, dt)
     return 0
 
 
@@ -745,10 +821,8 @@ def stream_step_6d(b, g, a, dt):
     bad = stream_check(g, a, dt)
     if bad != 0:
         return bad
-    q_out = b[B_Q:B_Q + 4].reshape((1, 4))
-    d_out = b[B_D:B_D + DIAG_SIZE].reshape((1, DIAG_SIZE))
     has_mag = not dt > 0.0  # False, as a runtime value (see stream_step)
-    step(b, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, has_mag, dt, q_out, d_out, bad)
+    step(b, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, has_mag, dt)
     return 0
 
 
@@ -756,10 +830,6 @@ def stream_step_6d(b, g, a, dt):
 # Smoother (mekf-smoother): forward pass with storage, RTS backward pass.
 # --------------------------------------------------------------------------------------
 
-#: Nominal state kept per sample: q (4), b (3), v (2).
-NS = 9
-#: Covariance kept per sample: the upper triangle, packed row by row (36).
-NP = NX * (NX + 1) // 2
 
 
 @kernel
@@ -769,9 +839,11 @@ def packed(i, j):
 
 
 @kernel
-def store_sample(b, x, p, k):
-    """Nominal state into ``x[k]`` (NS,) and the packed covariance into ``p[k]`` (NP,)."""
+def store_sample(b, xp, x, p, k):
+    """Prior and posterior nominal states into ``xp[k]``, ``x[k]`` (NS,) and the packed
+    covariance into ``p[k]`` (NP,)."""
     for a in range(NS):
+        xp[k, a] = b[B_XP + a]
         x[k, a] = b[a]
     for i in range(NX):
         for j in range(i, NX):
@@ -790,13 +862,10 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
     b = make_buffer(s, c)
     for i in range(gyr.shape[0]):
         j = i if has_mag else 0
-        predict(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-                mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
-        for a in range(NS):
-            xp[i, a] = b[a]
-        correct(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-                mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i], q_out, d_out, i)
-        store_sample(b, xf, pf, i)
+        step(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
+             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
+        copy_outputs(b, q_out, d_out, i)
+        store_sample(b, xp, xf, pf, i)
 
 
 @kernel

@@ -81,8 +81,9 @@ through tilt and heading via the cross-covariances.
 
 Initialisation: the first sample's accelerometer gives the tilt (shortest arc to
 :math:`e_z`, defined for every attitude, upside down included) and the magnetometer the
-heading; :math:`P_0` from the parameters. A step costs one libm ``atan2`` (the dip), series
-for the small rotations and the heading innovation, and a few square roots; the kernels
+heading; :math:`P_0` from the parameters. A step calls no library function in the common
+case (a call-free atan2 for the dip, series for the small rotations and the heading
+innovation) and takes a few square roots; the kernels
 (``_mekf_kernels``) keep state, coefficients and scratch in one buffer and allocate nothing
 in the loop (docs/mekf-speed.md).
 
