@@ -752,20 +752,12 @@ def _scalar_twins(names: tuple[str, ...]) -> dict:
     return ns
 
 
-def _scalar_step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
-    return step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt)
-
-
-_STEP_SIG = (f"Tuple((UniTuple(float64, {STATE_SIZE}), UniTuple(float64, 4), "
-             f"UniTuple(float64, {DIAG_SIZE})))(UniTuple(float64, {STATE_SIZE}), "
-             f"UniTuple(float64, {COEF_SIZE}), {', '.join(['float64'] * 9)}, boolean, float64)")
 _SCALAR = _scalar_twins(("tilt_measurement", "rotation_step", "exact_tilt_rotation",
                          "predict_tilt", "tilt_tuple", "tilt_step", "yaw_increment",
                          "heading_measurement", "output_quaternion", "step"))
-#: :func:`step` with the fast functions called, not inlined (see :func:`_scalar_twins`),
-#: compiled once for both streaming entry points.
-scalar_step = njit(_STEP_SIG, error_model="numpy")(
-    types.FunctionType(_scalar_step.__code__, _SCALAR, "scalar_step"))
+#: :func:`step` with the fast functions called, not inlined (see :func:`_scalar_twins`);
+#: inlined into each streaming entry point (a called step measured 0.1 µs slower).
+scalar_step = _SCALAR["step"]
 
 
 @njit(inline="always", error_model="numpy")
