@@ -781,8 +781,8 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
 
 # samples of any stride (a column view of a recording is read correctly); the entry point
 # checks the dtype, not the number of dimensions: callers pass shape (3,)
-_STREAM_SIG_9D = "int64(float64[::1], float64[:], float64[:], float64[:], float64)"
-_STREAM_SIG_6D = "int64(float64[::1], float64[:], float64[:], float64)"
+STREAM_SIG_9D = "int64(float64[::1], float64[:], float64[:], float64[:], float64)"
+STREAM_SIG_6D = "int64(float64[::1], float64[:], float64[:], float64)"
 
 
 @kernel
@@ -795,7 +795,7 @@ def stream_check(g, a, dt):
     return 1
 
 
-@njit(_STREAM_SIG_9D, error_model="numpy")
+@njit(error_model="numpy")
 def stream_step(b, g, a, m, dt):
     """One 9-D sample on the streaming buffer (outputs at ``B_Q``, ``B_D``).
 
@@ -815,7 +815,7 @@ def stream_step(b, g, a, m, dt):
     return 0
 
 
-@njit(_STREAM_SIG_6D, error_model="numpy")
+@njit(error_model="numpy")
 def stream_step_6d(b, g, a, dt):
     """One 6-D sample on the streaming buffer; returns as :func:`stream_step`."""
     bad = stream_check(g, a, dt)

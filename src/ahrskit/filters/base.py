@@ -58,19 +58,20 @@ class Stream(Protocol):
         ...
 
 
-def compiled_entry(kernel: Any) -> Callable[..., Any]:
-    """The machine-code entry point of a kernel compiled for one explicit signature.
+def compiled_entry(kernel: Any, signature: str) -> Callable[..., Any]:
+    """The machine-code entry point of ``kernel`` compiled for one explicit ``signature``.
 
     Calling a numba dispatcher costs a type resolution of every argument; the entry point
-    returned by ``Dispatcher.get_overload`` skips it (~half the call overhead for a few
-    array arguments). Only for kernels declared with a single signature whose callers
+    skips it (~half the call overhead for a few array arguments). Only for callers that
     guarantee the argument types (float64 arrays of the declared dimensions: the entry
-    point does not check dtypes). With ``AHRSKIT_DISABLE_JIT=1`` it is the Python function.
+    point does not check dtypes). Compiled here, on first use (loaded from numba's cache
+    after the first process), so that a program that never streams never compiles the
+    streaming kernels. With ``AHRSKIT_DISABLE_JIT=1`` it is the Python function.
     """
-    signatures = getattr(kernel, "signatures", None)
-    if not signatures:
+    compile_ = getattr(kernel, "compile", None)
+    if compile_ is None:
         return kernel
-    return kernel.get_overload(signatures[0])
+    return compile_(signature)
 
 
 def non_finite_message(gyr: Any, acc: Any, mag: Any, dt_s: float) -> str:

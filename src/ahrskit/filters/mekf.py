@@ -401,8 +401,8 @@ class MekfStream:
         self._buf = work_buffer(params)
         self._q = self._buf[K.B_Q:K.B_Q + 4]
         self._d = self._buf[K.B_D:K.B_D + DIAG_SIZE]
-        self._step9 = compiled_entry(K.stream_step)
-        self._step6 = compiled_entry(K.stream_step_6d)
+        self._step9 = compiled_entry(K.stream_step, K.STREAM_SIG_9D)
+        self._step6 = compiled_entry(K.stream_step_6d, K.STREAM_SIG_6D)
 
     def update(self, gyr, acc, mag, dt_s):
         """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array."""

@@ -777,7 +777,7 @@ def store_stream_outputs(st, quat, diag, b):
     b[_B_D], b[_B_D + 1], b[_B_D + 2], b[_B_D + 3], b[_B_D + 4], b[_B_D + 5] = diag
 
 
-@njit(_STREAM_SIG, error_model="numpy")
+@njit(error_model="numpy")
 def stream_step(b, g, a, m, dt):
     """One 9-D sample on the streaming buffer.
 
@@ -793,7 +793,7 @@ def stream_step(b, g, a, m, dt):
     return 0
 
 
-@njit(_STREAM_SIG_6D, error_model="numpy")
+@njit(error_model="numpy")
 def stream_step_6d(b, g, a, dt):
     """One 6-D sample on the streaming buffer; status as :func:`stream_step`."""
     if g.shape[0] != 3 or a.shape[0] != 3:
@@ -839,8 +839,8 @@ class PaperEkfStream:
         self._buf[_B_C:_B_D] = coefficients(params)
         self._s = self._buf[:_B_C]
         self._q = self._buf[_B_Q:]
-        self._step9 = compiled_entry(stream_step)
-        self._step6 = compiled_entry(stream_step_6d)
+        self._step9 = compiled_entry(stream_step, _STREAM_SIG)
+        self._step6 = compiled_entry(stream_step_6d, _STREAM_SIG_6D)
 
     def update(self, gyr, acc, mag, dt_s):
         """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array."""
