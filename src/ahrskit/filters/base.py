@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "CompiledStream",
     "MethodSpec",
     "Stream",
     "compiled_entry",
@@ -134,6 +135,45 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
         return copy()
 
     return update if uses_mag else update_6d
+
+
+class CompiledStream:
+    """:meth:`update` and :meth:`bind_update` of a stream built on compiled entry points.
+
+    Subclasses set ``_buf`` (the float64 buffer the kernels work on), ``_q`` (its quaternion,
+    a view of ``_buf``) and ``_step9``, ``_step6`` (:func:`compiled_entry` of kernels with
+    the calling convention of :func:`fast_stream_update`).
+    """
+
+    _buf: NDArray[np.float64]
+    _q: NDArray[np.float64]
+    _step9: Callable[..., int]
+    _step6: Callable[..., int]
+
+    def update(self, gyr, acc, mag, dt_s):
+        """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array.
+
+        Inputs must be 1-D float64 arrays (the entry points check neither dtype nor ndim;
+        :class:`ahrskit.Estimator` ensures both); other lengths and non-finite values raise
+        ``ValueError`` and leave the state unchanged.
+        """
+        if mag is None:
+            bad = self._step6(self._buf, gyr, acc, dt_s)
+        else:
+            bad = self._step9(self._buf, gyr, acc, mag, dt_s)
+        if bad == 2:
+            raise ValueError("update() takes one sample: gyr, acc (and mag) of shape (3,)")
+        if bad:
+            raise ValueError(non_finite_message(gyr, acc, mag, dt_s))
+        return self._q.copy()
+
+    def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
+        """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
+
+        See :func:`fast_stream_update`.
+        """
+        return fast_stream_update(self._step9, self._step6, self._buf, self._q, dt_default_s,
+                                  uses_mag, fallback)
 
 
 #: batch(gyr (N,3), acc (N,3), mag (N,3) or None, dt_s (N,), params) -> (quat (N,4), diagnostics)

@@ -143,10 +143,9 @@ from ahrskit.filters._mekf_kernels import (
     transition_blocks,
 )
 from ahrskit.filters.base import (
+    CompiledStream,
     MethodSpec,
     compiled_entry,
-    fast_stream_update,
-    non_finite_message,
     register,
     run_batch_kernel,
 )
@@ -387,7 +386,7 @@ def batch(gyr, acc, mag, dt, params: MekfParams):
     return q_out, split_diagnostics(d_out)
 
 
-class MekfStream:
+class MekfStream(CompiledStream):
     """Streaming ``mekf``: one sample per :meth:`update`, the same :func:`step`.
 
     State, coefficients, scratch and outputs live in one preallocated buffer;
@@ -403,24 +402,6 @@ class MekfStream:
         self._d = self._buf[K.B_D:K.B_D + DIAG_SIZE]
         self._step9 = compiled_entry(K.stream_step, K.STREAM_SIG_9D)
         self._step6 = compiled_entry(K.stream_step_6d, K.STREAM_SIG_6D)
-
-    def update(self, gyr, acc, mag, dt_s):
-        """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array."""
-        if mag is None:
-            bad = self._step6(self._buf, gyr, acc, dt_s)
-        else:
-            bad = self._step9(self._buf, gyr, acc, mag, dt_s)
-        if bad:
-            _raise_bad_sample(bad, gyr, acc, mag, dt_s)
-        return self._q.copy()
-
-    def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
-        """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
-
-        See :func:`ahrskit.filters.base.fast_stream_update`.
-        """
-        return fast_stream_update(self._step9, self._step6, self._buf, self._q, dt_default_s,
-                                  uses_mag, fallback)
 
     @property
     def diagnostics(self) -> NDArray[np.float64]:
@@ -438,12 +419,6 @@ class MekfStream:
         if state.shape != (STATE_SIZE,):
             raise ValueError(f"state must have shape ({STATE_SIZE},); got {state.shape}")
         self._buf[:STATE_SIZE] = state
-
-
-def _raise_bad_sample(code, gyr, acc, mag, dt_s):
-    if code == 2:
-        raise ValueError("gyr, acc and mag samples must have shape (3,)")
-    raise ValueError(non_finite_message(gyr, acc, mag, dt_s))
 
 
 SUMMARY = "multiplicative quaternion EKF: gyro bias, bounded velocity, heading-only magnetometer"

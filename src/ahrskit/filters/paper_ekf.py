@@ -59,10 +59,9 @@ from numpy.typing import NDArray
 from ahrskit._fastmath import fast_atan2, fast_atan2_inline, fast_sincos, fast_sincos_inline
 from ahrskit._jit import njit
 from ahrskit.filters.base import (
+    CompiledStream,
     MethodSpec,
     compiled_entry,
-    fast_stream_update,
-    non_finite_message,
     register,
     run_batch_kernel,
 )
@@ -806,12 +805,6 @@ def stream_step_6d(b, g, a, dt):
     return 0
 
 
-def _stream_error(status, gyr, acc, mag, dt_s) -> str:
-    if status == 2:
-        return "update() takes one sample: gyr, acc (and mag) of shape (3,)"
-    return non_finite_message(gyr, acc, mag, dt_s)
-
-
 def split_diagnostics(d: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """Name the diagnostic columns of :func:`run`."""
     return {"acc_roll": d[:, 0], "acc_pitch": d[:, 1], "mag_yaw": d[:, 2], "sigma_att": d[:, 3:6]}
@@ -824,7 +817,7 @@ def batch(gyr, acc, mag, dt, params: PaperEkfParams):
     return q_out, split_diagnostics(d_out)
 
 
-class PaperEkfStream:
+class PaperEkfStream(CompiledStream):
     """Streaming ``paper-ekf``: one sample per :meth:`update`, the same functions as the batch.
 
     State, coefficients, diagnostics and the quaternion live in one preallocated buffer;
@@ -841,24 +834,6 @@ class PaperEkfStream:
         self._q = self._buf[_B_Q:]
         self._step9 = compiled_entry(stream_step, _STREAM_SIG)
         self._step6 = compiled_entry(stream_step_6d, _STREAM_SIG_6D)
-
-    def update(self, gyr, acc, mag, dt_s):
-        """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array."""
-        if mag is None:
-            bad = self._step6(self._buf, gyr, acc, dt_s)
-        else:
-            bad = self._step9(self._buf, gyr, acc, mag, dt_s)
-        if bad:
-            raise ValueError(_stream_error(bad, gyr, acc, mag, dt_s))
-        return self._q.copy()
-
-    def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
-        """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
-
-        See :func:`ahrskit.filters.base.fast_stream_update`.
-        """
-        return fast_stream_update(self._step9, self._step6, self._buf, self._q, dt_default_s,
-                                  uses_mag, fallback)
 
     @property
     def diagnostics(self) -> dict[str, float]:
