@@ -869,10 +869,13 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
 
 
 @kernel
-def prior_from_posterior(b, xp, pf, acc, dt, rest, k):
-    r"""Recompute :math:`P^-_{k+1} = F P^+_k F^\top + Q` into the buffer ``b`` (as the forward
-    pass did: :math:`R` of the prior quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}`,
-    the rest-dependent gyro noise of sample ``k``); leaves :math:`R, \tilde a` in ``b``."""
+def prior_from_posterior(b, xp, pk, acc, dt, rest, k):
+    r"""Recompute :math:`P^-_{k+1} = F P^+_k F^\top + Q` into the buffer ``b``.
+
+    From the full :math:`P^+_k` ``pk`` (8×8, row-major), as the forward pass did: :math:`R`
+    of the prior quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}`, the rest-dependent
+    gyro noise of sample ``k``. Leaves :math:`R, \tilde a` in ``b``.
+    """
     for a in range(4):
         b[S_Q + a] = xp[k + 1, S_Q + a]
     rotation_into(b, S_Q, b, W_R)
@@ -883,7 +886,7 @@ def prior_from_posterior(b, xp, pf, acc, dt, rest, k):
     b[W_AE + 2] = b[r + 6] * ax + b[r + 7] * ay + b[r + 8] * az
     for i in range(NX):
         for j in range(i, NX):
-            b[S_P + 8 * i + j] = pf[k, packed(i, j)]
+            b[S_P + 8 * i + j] = pk[8 * i + j]
     qg = b[B_C + C_RREST] if rest else b[B_C + C_QG]
     propagate_upper(b, qg, b[B_C + C_QB], b[B_C + C_QA], dt)
 
@@ -959,16 +962,8 @@ def unpack_full(p, k, out):
 
 
 @kernel
-def sym(p, k, i, j):
-    """:math:`P_{ij}` from the packed upper triangle ``p[k]``."""
-    if i <= j:
-        return p[k, packed(i, j)]
-    return p[k, packed(j, i)]
-
-
-@kernel
-def transition_times_packed(b, dt, p, kp, out):
-    r"""``out = F P`` for the packed symmetric ``p[kp]``; :math:`R, \tilde a` from ``b``.
+def transition_times_full(b, dt, pm, out):
+    r"""``out = F P`` for the full symmetric 8×8 ``pm`` (row-major); :math:`R, \tilde a` from ``b``.
 
     :math:`F = I + E`, :math:`E_{θb} = -RΔt`, :math:`E_{vθ} = GΔt` (see
     :func:`transition_blocks`).
@@ -977,16 +972,16 @@ def transition_times_packed(b, dt, p, kp, out):
     g1, g2 = b[W_AE + 2] * dt, -b[W_AE + 1] * dt
     g3, g5 = -b[W_AE + 2] * dt, b[W_AE] * dt
     for j in range(NX):
-        m0, m1, m2 = sym(p, kp, 0, j), sym(p, kp, 1, j), sym(p, kp, 2, j)
-        m3, m4, m5 = sym(p, kp, 3, j), sym(p, kp, 4, j), sym(p, kp, 5, j)
+        m0, m1, m2 = pm[j], pm[8 + j], pm[16 + j]
+        m3, m4, m5 = pm[24 + j], pm[32 + j], pm[40 + j]
         for i in range(3):
-            out[8 * i + j] = sym(p, kp, i, j) - dt * (b[r + 3 * i] * m3 + b[r + 3 * i + 1] * m4
-                                                     + b[r + 3 * i + 2] * m5)
+            out[8 * i + j] = pm[8 * i + j] - dt * (b[r + 3 * i] * m3 + b[r + 3 * i + 1] * m4
+                                                   + b[r + 3 * i + 2] * m5)
         out[24 + j] = m3
         out[32 + j] = m4
         out[40 + j] = m5
-        out[48 + j] = sym(p, kp, 6, j) + g1 * m1 + g2 * m2
-        out[56 + j] = sym(p, kp, 7, j) + g3 * m0 + g5 * m2
+        out[48 + j] = pm[48 + j] + g1 * m1 + g2 * m2
+        out[56 + j] = pm[56 + j] + g3 * m0 + g5 * m2
 
 
 @kernel
@@ -1043,10 +1038,11 @@ def rts_gain(lmat, fp):
 
 
 @kernel
-def rts_covariance(ps, b, pf, k, ct, dmat, tmp):
+def rts_covariance(ps, b, pk, ct, dmat, tmp):
     r""":math:`P^s_k = P^+_k + C(P^s_{k+1} - P^-_{k+1})C^\top` into ``ps`` (full 8×8).
 
-    :math:`P^-_{k+1}` is the upper triangle in ``b``; ``ct`` is :math:`C^\top`; ``dmat``,
+    :math:`P^+_k` is the full ``pk``, :math:`P^-_{k+1}` the upper triangle in ``b``; ``ct`` is
+    :math:`C^\top`; ``dmat``,
     ``tmp`` are (64,) scratch.
     """
     for i in range(NX):
@@ -1062,7 +1058,7 @@ def rts_covariance(ps, b, pf, k, ct, dmat, tmp):
             tmp[8 * a + j] = v
     for a in range(NX):  # P^s = P⁺ + C tmp (C = ctᵀ), symmetric
         for j in range(a, NX):
-            v = pf[k, packed(a, j)]
+            v = pk[8 * a + j]
             for m in range(NX):
                 v += ct[8 * m + a] * tmp[8 * m + j]
             ps[8 * a + j] = v
@@ -1086,6 +1082,7 @@ def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
     fp = np.empty(NX * NX)  # F P⁺, then Cᵀ
     dmat = np.empty(NX * NX)
     tmp = np.empty(NX * NX)
+    pk = np.empty(NX * NX)  # P⁺_k, full
     delta = np.empty(NX)
     col = np.empty(NX)
     for a in range(NS):
@@ -1097,7 +1094,8 @@ def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
         rotvec_of_error(xs, xp, k + 1, delta)
         for a in range(3, NS - 1):
             delta[a] = xs[a + 1] - xp[k + 1, a + 1]
-        prior_from_posterior(b, xp, pf, acc, dt[k + 1], d_out[k, D_REST] != 0.0, k)
+        unpack_full(pf, k, pk)
+        prior_from_posterior(b, xp, pk, acc, dt[k + 1], d_out[k, D_REST] != 0.0, k)
         for i in range(NX):
             for j in range(i, NX):
                 lmat[8 * j + i] = b[S_P + 8 * i + j]
@@ -1107,7 +1105,7 @@ def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
             unpack_full(pf, k, ps)
             write_smoothed(xs, ps, q_out, d_out, k)
             continue
-        transition_times_packed(b, dt[k + 1], pf, k, fp)
+        transition_times_full(b, dt[k + 1], pk, fp)
         rts_gain(lmat, fp)
         # correction C δ (C = fpᵀ)
         for a in range(NX):
@@ -1122,5 +1120,5 @@ def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
             xs[S_B + a] += col[3 + a]
         xs[S_V] += col[6]
         xs[S_V + 1] += col[7]
-        rts_covariance(ps, b, pf, k, fp, dmat, tmp)
+        rts_covariance(ps, b, pk, fp, dmat, tmp)
         write_smoothed(xs, ps, q_out, d_out, k)
