@@ -323,14 +323,6 @@ def jacobian_cos_pitch(pitch):
 
 
 @njit(inline="always", error_model="numpy")
-def noise_variances(cf, dt):
-    """(Q, R_acc, R_mag) of one step, rad²: per step (Table 5) or densities (q·Δt, r/Δt)."""
-    if cf[_C_PER_STEP] != 0.0:
-        return cf[_C_Q], cf[_C_RA], cf[_C_RM]
-    return cf[_C_Q] * dt, cf[_C_RA] / dt, cf[_C_RM] / dt
-
-
-@njit(inline="always", error_model="numpy")
 def tilt_measurement(ax, ay, az):
     r"""Eq. 4–5 and the roll weight: ``(φ_a, θ_a, |a|²/(a_y² + a_z²))`` (rad, rad, 1).
 
@@ -471,12 +463,17 @@ def yaw_increment(yaw_y, yaw_x, folds, exact):
 
 
 @njit(inline="always", error_model="numpy")
+def levelled_field(sr, cr, sp, cp, mx, my, mz):
+    """Eq. 6–7: the horizontal field (B_fx, B_fy) of m levelled with roll and pitch (sin/cos)."""
+    return mx * cp + (my * sr + mz * cr) * sp, my * cr - mz * sr
+
+
+@njit(inline="always", error_model="numpy")
 def heading_measurement(shr, chr_, shp, chp, mx, my, mz, declination):
     """Eq. 6–8 (ENU) with EKF1's roll and pitch given by their half-angle sines/cosines, rad."""
     sr, cr = 2.0 * shr * chr_, (chr_ - shr) * (chr_ + shr)
     sp, cp = 2.0 * shp * chp, (chp - shp) * (chp + shp)
-    bfx = mx * cp + (my * sr + mz * cr) * sp
-    bfy = my * cr - mz * sr
+    bfx, bfy = levelled_field(sr, cr, sp, cp, mx, my, mz)
     return fast_atan2_inline(bfx, bfy) - declination
 
 
@@ -485,8 +482,7 @@ def tilt_heading(roll, pitch, mx, my, mz, declination):
     """Eq. 6–8 (ENU): yaw of the field levelled with roll and pitch (rad), rad."""
     sr, cr = fast_sincos(roll)
     sp, cp = fast_sincos(pitch)
-    bfx = mx * cp + (my * sr + mz * cr) * sp
-    bfy = my * cr - mz * sr
+    bfx, bfy = levelled_field(sr, cr, sp, cp, mx, my, mz)
     return fast_atan2(bfx, bfy) - declination
 
 
@@ -577,8 +573,12 @@ _W_ROWS = 29
 
 @njit(inline="always", error_model="numpy")
 def measurement_noise(cf, dt, weight):
-    """(Q, R_pitch, R_roll, R_mag) of one step, rad² (R_roll scaled by the tilt weight)."""
-    q, ra, rm = noise_variances(cf, dt)
+    """(Q, R_pitch, R_roll, R_mag) of one step, rad²: per step (Table 5) or densities
+    (q·Δt, r/Δt); R_roll scaled by the tilt weight when ``tilt_weighted_roll``."""
+    if cf[_C_PER_STEP] != 0.0:
+        q, ra, rm = cf[_C_Q], cf[_C_RA], cf[_C_RM]
+    else:
+        q, ra, rm = cf[_C_Q] * dt, cf[_C_RA] / dt, cf[_C_RM] / dt
     return q, ra, (ra * weight if cf[_C_TILTW] != 0.0 else ra), rm
 
 
@@ -712,7 +712,8 @@ def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
 
     Eq. 4–5, EKF1, the yaw increment, eq. 6–8, EKF2, the quaternion. ``st`` is the state and
     ``cf`` the coefficients as tuples; returns (new state, quaternion (w, x, y, z),
-    diagnostics (φ_a, θ_a, ψ_m, σ_φ, σ_θ, σ_ψ)).
+    diagnostics (φ_a, θ_a, ψ_m, σ_φ, σ_θ, σ_ψ)). The streaming entry points run its
+    compile-cheap twin :data:`scalar_step`, not this function itself.
     """
     acc_roll, acc_pitch, weight = tilt_measurement(ax, ay, az)
     if st[_S_INIT] == 0.0:
