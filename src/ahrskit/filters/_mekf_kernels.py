@@ -868,13 +868,26 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
         store_sample(b, xp, xf, pf, i)
 
 
-@kernel
-def prior_from_posterior(b, xp, pk, acc, dt, rest, k):
-    r"""Recompute :math:`P^-_{k+1} = F P^+_k F^\top + Q` into the buffer ``b``.
+# Backward-pass regions, after the filter's buffer (full row-major 8×8 unless said).
+Z_PK = BUFFER_SIZE  # P⁺_k
+Z_PS = Z_PK + 64  # P^s_{k+1}, then P^s_k
+Z_L = Z_PS + 64  # Cholesky factor of P⁻_{k+1} (lower triangle)
+Z_G = Z_L + 64  # F P⁺_k, then the gain Cᵀ in its place
+Z_D = Z_G + 64  # P^s_{k+1} - P⁻_{k+1}
+Z_T = Z_D + 64  # (P^s_{k+1} - P⁻_{k+1}) Cᵀ
+Z_XS = Z_T + 64  # NS: smoothed nominal state
+Z_DL = Z_XS + NS  # NX: δ_{k+1}
+Z_C = Z_DL + NX  # NX: the correction C δ_{k+1}
+SMOOTH_BUFFER_SIZE = Z_C + NX
 
-    From the full :math:`P^+_k` ``pk`` (8×8, row-major), as the forward pass did: :math:`R`
-    of the prior quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}`, the rest-dependent
-    gyro noise of sample ``k``. Leaves :math:`R, \tilde a` in ``b``.
+
+@part
+def prior_from_posterior(b, xp, acc, dt, rest, k):
+    r"""Recompute :math:`P^-_{k+1} = F P^+_k F^\top + Q` into the upper triangle at ``S_P``.
+
+    From the full :math:`P^+_k` at ``Z_PK``, as the forward pass did: :math:`R` of the prior
+    quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}`, the rest-dependent gyro noise of
+    sample ``k``. Leaves :math:`R, \tilde a` in ``b``.
     """
     for a in range(4):
         b[S_Q + a] = xp[k + 1, S_Q + a]
@@ -886,7 +899,7 @@ def prior_from_posterior(b, xp, pk, acc, dt, rest, k):
     b[W_AE + 2] = b[r + 6] * ax + b[r + 7] * ay + b[r + 8] * az
     for i in range(NX):
         for j in range(i, NX):
-            b[S_P + 8 * i + j] = pk[8 * i + j]
+            b[S_P + 8 * i + j] = b[Z_PK + 8 * i + j]
     qg = b[B_C + C_RREST] if rest else b[B_C + C_QG]
     propagate_upper(b, qg, b[B_C + C_QB], b[B_C + C_QA], dt)
 
@@ -917,26 +930,6 @@ def cholesky_inplace(a, n):
 
 
 @kernel
-def cholesky8(a):
-    """:func:`cholesky_inplace` for the 8×8 (constant bounds: unrolled by the compiler)."""
-    for j in range(NX):
-        d = a[9 * j]
-        for k in range(j):
-            d -= a[8 * j + k] * a[8 * j + k]
-        if not d > 0.0:
-            return False
-        d = math.sqrt(d)
-        a[9 * j] = d
-        inv = 1.0 / d
-        for i in range(j + 1, NX):
-            v = a[8 * i + j]
-            for k in range(j):
-                v -= a[8 * i + k] * a[8 * j + k]
-            a[8 * i + j] = v * inv
-    return True
-
-
-@kernel
 def cholesky_solve_inplace(l, n, b):
     """Solve ``L Lᵀ x = b`` in place for one right-hand side ``b`` (n,)."""
     for i in range(n):
@@ -952,18 +945,42 @@ def cholesky_solve_inplace(l, n, b):
 
 
 @part
-def unpack_full(p, k, out):
-    """The symmetric 8×8 (row-major ``out``) from the packed row ``p[k]``."""
+def unpack_full(p, k, b, o):
+    """The symmetric 8×8 (row-major, at ``b[o:o+64]``) from the packed row ``p[k]``."""
     for i in range(NX):
         for j in range(i, NX):
             v = p[k, packed(i, j)]
-            out[8 * i + j] = v
-            out[8 * j + i] = v
+            b[o + 8 * i + j] = v
+            b[o + 8 * j + i] = v
 
 
-@kernel
-def transition_times_full(b, dt, pm, out):
-    r"""``out = F P`` for the full symmetric 8×8 ``pm`` (row-major); :math:`R, \tilde a` from ``b``.
+@part
+def prior_cholesky(b):
+    """Lower Cholesky factor of :math:`P^-_{k+1}` (upper triangle at ``S_P``) at ``Z_L``;
+    False if not positive definite. The strict upper triangle of ``Z_L`` is not written."""
+    for i in range(NX):
+        for j in range(i, NX):
+            b[Z_L + 8 * j + i] = b[S_P + 8 * i + j]
+    for j in range(NX):
+        d = b[Z_L + 9 * j]
+        for m in range(j):
+            d -= b[Z_L + 8 * j + m] * b[Z_L + 8 * j + m]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        b[Z_L + 9 * j] = d
+        inv = 1.0 / d
+        for i in range(j + 1, NX):
+            v = b[Z_L + 8 * i + j]
+            for m in range(j):
+                v -= b[Z_L + 8 * i + m] * b[Z_L + 8 * j + m]
+            b[Z_L + 8 * i + j] = v * inv
+    return True
+
+
+@part
+def transition_times_posterior(b, dt):
+    r""":math:`F P^+_k` (``Z_PK``, full) into ``Z_G``; :math:`R, \tilde a` from ``b``.
 
     :math:`F = I + E`, :math:`E_{θb} = -RΔt`, :math:`E_{vθ} = GΔt` (see
     :func:`transition_blocks`).
@@ -972,22 +989,76 @@ def transition_times_full(b, dt, pm, out):
     g1, g2 = b[W_AE + 2] * dt, -b[W_AE + 1] * dt
     g3, g5 = -b[W_AE + 2] * dt, b[W_AE] * dt
     for j in range(NX):
-        m0, m1, m2 = pm[j], pm[8 + j], pm[16 + j]
-        m3, m4, m5 = pm[24 + j], pm[32 + j], pm[40 + j]
+        m0, m1, m2 = b[Z_PK + j], b[Z_PK + 8 + j], b[Z_PK + 16 + j]
+        m3, m4, m5 = b[Z_PK + 24 + j], b[Z_PK + 32 + j], b[Z_PK + 40 + j]
         for i in range(3):
-            out[8 * i + j] = pm[8 * i + j] - dt * (b[r + 3 * i] * m3 + b[r + 3 * i + 1] * m4
-                                                   + b[r + 3 * i + 2] * m5)
-        out[24 + j] = m3
-        out[32 + j] = m4
-        out[40 + j] = m5
-        out[48 + j] = pm[48 + j] + g1 * m1 + g2 * m2
-        out[56 + j] = pm[56 + j] + g3 * m0 + g5 * m2
+            b[Z_G + 8 * i + j] = b[Z_PK + 8 * i + j] - dt * (
+                b[r + 3 * i] * m3 + b[r + 3 * i + 1] * m4 + b[r + 3 * i + 2] * m5)
+        b[Z_G + 24 + j] = m3
+        b[Z_G + 32 + j] = m4
+        b[Z_G + 40 + j] = m5
+        b[Z_G + 48 + j] = b[Z_PK + 48 + j] + g1 * m1 + g2 * m2
+        b[Z_G + 56 + j] = b[Z_PK + 56 + j] + g3 * m0 + g5 * m2
 
 
-@kernel
-def rotvec_of_error(xs, xp, k, out):
-    """Earth-frame rotation vector of ``q_s ⊗ q_p*`` (``xs[0:4]``, ``xp[k, 0:4]``) into ``out``."""
-    w0, x0, y0, z0 = xs[S_Q], xs[S_Q + 1], xs[S_Q + 2], xs[S_Q + 3]
+@part
+def row8(b, o):
+    """``b[o:o+8]`` as a tuple: the row stays in registers while it accumulates."""
+    return b[o], b[o + 1], b[o + 2], b[o + 3], b[o + 4], b[o + 5], b[o + 6], b[o + 7]
+
+
+@part
+def row8_add(r, lam, b, o):
+    """``r + λ b[o:o+8]`` (tuples; each entry its own dependency chain)."""
+    return (r[0] + lam * b[o], r[1] + lam * b[o + 1], r[2] + lam * b[o + 2],
+            r[3] + lam * b[o + 3], r[4] + lam * b[o + 4], r[5] + lam * b[o + 5],
+            r[6] + lam * b[o + 6], r[7] + lam * b[o + 7])
+
+
+@part
+def row8_sub(r, lam, b, o):
+    """``r - λ b[o:o+8]`` (tuples)."""
+    return (r[0] - lam * b[o], r[1] - lam * b[o + 1], r[2] - lam * b[o + 2],
+            r[3] - lam * b[o + 3], r[4] - lam * b[o + 4], r[5] - lam * b[o + 5],
+            r[6] - lam * b[o + 6], r[7] - lam * b[o + 7])
+
+
+@part
+def store_row8(b, o, r):
+    """``b[o:o+8] = r``."""
+    b[o], b[o + 1], b[o + 2], b[o + 3], b[o + 4], b[o + 5], b[o + 6], b[o + 7] = r
+
+
+@part
+def scaled8(r, s):
+    """``s r`` (tuple)."""
+    return r[0] * s, r[1] * s, r[2] * s, r[3] * s, r[4] * s, r[5] * s, r[6] * s, r[7] * s
+
+
+@part
+def rts_gain(b):
+    r""":math:`C^\top = (P^-)^{-1} F P^+` in place of ``Z_G``, all columns at once.
+
+    Forward then backward substitution with the Cholesky factor at ``Z_L``, a row of
+    right-hand sides at a time (eight independent chains, in registers).
+    """
+    for a in range(NX):
+        y = row8(b, Z_G + 8 * a)
+        for m in range(a):
+            y = row8_sub(y, b[Z_L + 8 * a + m], b, Z_G + 8 * m)
+        store_row8(b, Z_G + 8 * a, scaled8(y, 1.0 / b[Z_L + 9 * a]))
+    for a in range(NX - 1, -1, -1):
+        y = row8(b, Z_G + 8 * a)
+        for m in range(a + 1, NX):
+            y = row8_sub(y, b[Z_L + 8 * m + a], b, Z_G + 8 * m)
+        store_row8(b, Z_G + 8 * a, scaled8(y, 1.0 / b[Z_L + 9 * a]))
+
+
+@part
+def error_of_prior(b, xp, k):
+    r""":math:`δ_k = x^s_k \ominus x^-_k` into ``Z_DL``: the earth-frame rotation vector of
+    :math:`q^s ⊗ q^{-*}` (``Z_XS``, ``xp[k]``), then bias and velocity differences."""
+    w0, x0, y0, z0 = b[Z_XS + S_Q], b[Z_XS + S_Q + 1], b[Z_XS + S_Q + 2], b[Z_XS + S_Q + 3]
     w1, x1, y1, z1 = xp[k, S_Q], -xp[k, S_Q + 1], -xp[k, S_Q + 2], -xp[k, S_Q + 3]
     ew = w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1
     ex = w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1
@@ -997,72 +1068,91 @@ def rotvec_of_error(xs, xp, k, out):
         ew, ex, ey, ez = -ew, -ex, -ey, -ez
     nv = math.sqrt(ex * ex + ey * ey + ez * ez)
     f = 2.0 if nv < 1e-12 else 2.0 * atan2_small(nv, ew) / nv
-    out[0], out[1], out[2] = f * ex, f * ey, f * ez
+    b[Z_DL], b[Z_DL + 1], b[Z_DL + 2] = f * ex, f * ey, f * ez
+    for a in range(3, NS - 1):
+        b[Z_DL + a] = b[Z_XS + a + 1] - xp[k, a + 1]
 
 
-@kernel
-def write_smoothed(xs, ps, q_out, d_out, k):
-    """Smoothed quaternion, bias, σ and velocity into row ``k``."""
-    for a in range(4):
-        q_out[k, a] = xs[S_Q + a]
-    for a in range(3):
-        d_out[k, D_BIAS + a] = xs[S_B + a]
-        d_out[k, D_SIG + a] = math.sqrt(max(ps[9 * a], 0.0))
-    d_out[k, D_VEL] = xs[S_V]
-    d_out[k, D_VEL + 1] = xs[S_V + 1]
+@part
+def apply_correction(b, xf, k):
+    r""":math:`x^s_k = x^+_k \oplus C δ_{k+1}` into ``Z_XS`` (:math:`C` the transpose of ``Z_G``;
+    :math:`Cδ` at ``Z_C``).
 
-
-@kernel
-def rts_gain(lmat, fp):
-    r""":math:`C^\top = (P^-)^{-1} F P^+` in place of ``fp``, all columns at once.
-
-    Forward then backward substitution with the Cholesky factor ``lmat`` (8×8, lower);
-    the right-hand sides are the contiguous rows' entries (vectorised inner loop).
+    :math:`(Cδ)_a = \sum_m C^\top_{ma} δ_m`, accumulated over :math:`m` (in order) for all
+    :math:`a` at once.
     """
     for a in range(NX):
-        for m in range(a):
-            lam = lmat[8 * a + m]
-            for j in range(NX):
-                fp[8 * a + j] -= lam * fp[8 * m + j]
-        inv = 1.0 / lmat[9 * a]
-        for j in range(NX):
-            fp[8 * a + j] *= inv
-    for a in range(NX - 1, -1, -1):
-        for m in range(a + 1, NX):
-            lam = lmat[8 * m + a]
-            for j in range(NX):
-                fp[8 * a + j] -= lam * fp[8 * m + j]
-        inv = 1.0 / lmat[9 * a]
-        for j in range(NX):
-            fp[8 * a + j] *= inv
+        b[Z_C + a] = 0.0 + b[Z_G + a] * b[Z_DL]
+    for m in range(1, NX):
+        dm = b[Z_DL + m]
+        for a in range(NX):
+            b[Z_C + a] += b[Z_G + 8 * m + a] * dm
+    for a in range(NS):
+        b[Z_XS + a] = xf[k, a]
+    rotvec_mul(b, Z_XS + S_Q, b[Z_C], b[Z_C + 1], b[Z_C + 2], True)
+    for a in range(3):
+        b[Z_XS + S_B + a] += b[Z_C + 3 + a]
+    b[Z_XS + S_V] += b[Z_C + 6]
+    b[Z_XS + S_V + 1] += b[Z_C + 7]
 
 
-@kernel
-def rts_covariance(ps, b, pk, ct, dmat, tmp):
-    r""":math:`P^s_k = P^+_k + C(P^s_{k+1} - P^-_{k+1})C^\top` into ``ps`` (full 8×8).
+@part
+def rts_covariance(b):
+    r""":math:`P^s_k = P^+_k + C(P^s_{k+1} - P^-_{k+1})C^\top` in place of ``Z_PS`` (full).
 
-    :math:`P^+_k` is the full ``pk``, :math:`P^-_{k+1}` the upper triangle in ``b``; ``ct`` is
-    :math:`C^\top`; ``dmat``,
-    ``tmp`` are (64,) scratch.
+    :math:`P^+_k` at ``Z_PK``, :math:`P^-_{k+1}` the upper triangle at ``S_P``, :math:`C^\top`
+    at ``Z_G``. Both products accumulate a whole row over the inner index (in order, in
+    registers); :math:`P^s_k` is computed in full and its upper triangle mirrored.
     """
     for i in range(NX):
         for j in range(i, NX):
-            v = ps[8 * i + j] - b[S_P + 8 * i + j]
-            dmat[8 * i + j] = v
-            dmat[8 * j + i] = v
-    for a in range(NX):  # tmp = D Cᵀ
-        for j in range(NX):
-            v = 0.0
-            for m in range(NX):
-                v += dmat[8 * a + m] * ct[8 * m + j]
-            tmp[8 * a + j] = v
-    for a in range(NX):  # P^s = P⁺ + C tmp (C = ctᵀ), symmetric
-        for j in range(a, NX):
-            v = pk[8 * a + j]
-            for m in range(NX):
-                v += ct[8 * m + a] * tmp[8 * m + j]
-            ps[8 * a + j] = v
-            ps[8 * j + a] = v
+            v = b[Z_PS + 8 * i + j] - b[S_P + 8 * i + j]
+            b[Z_D + 8 * i + j] = v
+            b[Z_D + 8 * j + i] = v
+    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for a in range(NX):  # T = D Cᵀ
+        t = zero
+        for m in range(NX):
+            t = row8_add(t, b[Z_D + 8 * a + m], b, Z_G + 8 * m)
+        store_row8(b, Z_T + 8 * a, t)
+    for a in range(NX):  # P^s = P⁺ + C T (C = Z_Gᵀ)
+        t = row8(b, Z_PK + 8 * a)
+        for m in range(NX):
+            t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
+        store_row8(b, Z_PS + 8 * a, t)
+    mirror_covariance(b, Z_PS)
+
+
+@part
+def write_smoothed(b, q_out, d_out, k):
+    """Smoothed quaternion, bias, σ and velocity (``Z_XS``, ``Z_PS``) into row ``k``."""
+    for a in range(4):
+        q_out[k, a] = b[Z_XS + S_Q + a]
+    for a in range(3):
+        d_out[k, D_BIAS + a] = b[Z_XS + S_B + a]
+        d_out[k, D_SIG + a] = math.sqrt(max(b[Z_PS + 9 * a], 0.0))
+    d_out[k, D_VEL] = b[Z_XS + S_V]
+    d_out[k, D_VEL + 1] = b[Z_XS + S_V + 1]
+
+
+@part
+def smooth_step(b, acc, dt, xp, xf, pf, rest, k):
+    r"""One RTS step from :math:`k+1` to :math:`k` on the buffer (``Z_XS``, ``Z_PS``).
+
+    A prior that is not positive definite (degenerate) keeps the filtered estimate.
+    """
+    error_of_prior(b, xp, k + 1)
+    unpack_full(pf, k, b, Z_PK)
+    prior_from_posterior(b, xp, acc, dt, rest, k)
+    if not prior_cholesky(b):
+        for a in range(NS):
+            b[Z_XS + a] = xf[k, a]
+        unpack_full(pf, k, b, Z_PS)
+        return
+    transition_times_posterior(b, dt)
+    rts_gain(b)
+    apply_correction(b, xf, k)
+    rts_covariance(b)
 
 
 @kernel
@@ -1070,55 +1160,18 @@ def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
     """RTS backward pass; writes smoothed ``q_out`` (N, 4) and bias/sigma/velocity in ``d_out``.
 
     ``c`` the coefficients, ``acc`` (N, 3) and ``dt`` (N,) the forward pass's inputs, ``d_out``
-    its diagnostics (the rest flags select the process noise of each recomputed prior).
+    its diagnostics (the rest flags select the process noise of each recomputed prior). All
+    of the step works on one buffer at constant offsets (``Z_*``): no aliasing for LLVM to
+    fear, so the 8-wide row operations vectorise.
     """
     n = xf.shape[0]
-    b = np.zeros(BUFFER_SIZE)
+    b = np.zeros(SMOOTH_BUFFER_SIZE)
     for a in range(N_COEF):
         b[B_C + a] = c[a]
-    xs = np.empty(NS)
-    ps = np.empty(NX * NX)
-    lmat = np.empty(NX * NX)
-    fp = np.empty(NX * NX)  # F P⁺, then Cᵀ
-    dmat = np.empty(NX * NX)
-    tmp = np.empty(NX * NX)
-    pk = np.empty(NX * NX)  # P⁺_k, full
-    delta = np.empty(NX)
-    col = np.empty(NX)
     for a in range(NS):
-        xs[a] = xf[n - 1, a]
-    unpack_full(pf, n - 1, ps)
-    write_smoothed(xs, ps, q_out, d_out, n - 1)
+        b[Z_XS + a] = xf[n - 1, a]
+    unpack_full(pf, n - 1, b, Z_PS)
+    write_smoothed(b, q_out, d_out, n - 1)
     for k in range(n - 2, -1, -1):
-        # δ = x^s_{k+1} ⊖ x^-_{k+1}
-        rotvec_of_error(xs, xp, k + 1, delta)
-        for a in range(3, NS - 1):
-            delta[a] = xs[a + 1] - xp[k + 1, a + 1]
-        unpack_full(pf, k, pk)
-        prior_from_posterior(b, xp, pk, acc, dt[k + 1], d_out[k, D_REST] != 0.0, k)
-        for i in range(NX):
-            for j in range(i, NX):
-                lmat[8 * j + i] = b[S_P + 8 * i + j]
-        if not cholesky8(lmat):  # (its strict upper triangle is never read)
-            for a in range(NS):  # degenerate prior: keep the filtered estimate
-                xs[a] = xf[k, a]
-            unpack_full(pf, k, ps)
-            write_smoothed(xs, ps, q_out, d_out, k)
-            continue
-        transition_times_full(b, dt[k + 1], pk, fp)
-        rts_gain(lmat, fp)
-        # correction C δ (C = fpᵀ)
-        for a in range(NX):
-            v = 0.0
-            for m in range(NX):
-                v += fp[8 * m + a] * delta[m]
-            col[a] = v
-        for a in range(NS):
-            xs[a] = xf[k, a]
-        rotvec_mul(xs, S_Q, col[0], col[1], col[2], True)
-        for a in range(3):
-            xs[S_B + a] += col[3 + a]
-        xs[S_V] += col[6]
-        xs[S_V + 1] += col[7]
-        rts_covariance(ps, b, pk, fp, dmat, tmp)
-        write_smoothed(xs, ps, q_out, d_out, k)
+        smooth_step(b, acc, dt[k + 1], xp, xf, pf, d_out[k, D_REST] != 0.0, k)
+        write_smoothed(b, q_out, d_out, k)
