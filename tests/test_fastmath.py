@@ -182,3 +182,46 @@ def test_fast_path_rejects_bad_samples_without_touching_the_state():
     ned = ahrskit.Estimator("paper-ekf", rate_hz=100.0, frame="NED")  # the general path
     with pytest.raises(ValueError, match="NaN"):
         ned.update(np.array([np.nan, 0.0, 0.0]), a, m)
+
+
+def test_buffer_at_reads_and_writes_the_array_at_an_address():
+    from ahrskit._jit import buffer_at, njit
+
+    @njit(cache=False)
+    def scale_in_place(address, n, factor):
+        b = buffer_at(address, n)
+        for i in range(n):
+            b[i] *= factor
+        return b[n - 1]
+
+    buf = np.arange(5.0)
+    assert scale_in_place(buf.ctypes.data, 5, 3.0) == 12.0
+    np.testing.assert_array_equal(buf, [0.0, 3.0, 6.0, 9.0, 12.0])
+
+
+def test_streams_by_address_run_the_same_without_jit():
+    """The streaming entry points take their buffer by address; as plain Python too."""
+    import ahrskit
+
+    code = (
+        "import numpy as np, ahrskit\n"
+        "out = []\n"
+        "for method in ('paper-ekf', 'mekf', 'paper-ekf-6d'):\n"
+        "    est = ahrskit.Estimator(method, rate_hz=100.0)\n"
+        "    for k in range(4):\n"
+        "        g = np.array([0.1 * np.sin(k), 0.2, -0.1]); a = np.array([0.3, -0.2, 9.7])\n"
+        "        q = est.update(g, a, np.array([5.0, 20.0, -40.0]))\n"
+        "    out.append(q.tolist())\n"
+        "print(repr(out))\n"
+    )
+    env = {**os.environ, "AHRSKIT_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout
+    expected = []
+    for method in ("paper-ekf", "mekf", "paper-ekf-6d"):
+        est = ahrskit.Estimator(method, rate_hz=100.0)
+        for k in range(4):
+            g, a, m = _sample(k)
+            q = est.update(g, a, m)
+        expected.append(q.tolist())
+    np.testing.assert_allclose(np.array(eval(out)), np.array(expected), rtol=0, atol=1e-12)

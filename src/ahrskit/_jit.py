@@ -39,3 +39,44 @@ else:
         if len(args) == 1 and callable(args[0]):
             return numba.njit(**options)(args[0])
         return numba.njit(*args, **options)
+
+
+if JIT_DISABLED:
+
+    def buffer_at(address: int, size: int) -> Any:
+        """The float64 array of ``size`` items at the raw ``address`` (see below)."""
+        import ctypes
+
+        import numpy as np
+
+        return np.ctypeslib.as_array((ctypes.c_double * size).from_address(address))
+
+else:
+    from numba import carray, types
+    from numba.extending import intrinsic, overload
+
+    @intrinsic
+    def _float64_pointer(typingctx, address):
+        """The integer ``address`` as a ``float64*`` (no check: see :func:`buffer_at`)."""
+        sig = types.CPointer(types.float64)(types.intp)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+        return sig, codegen
+
+    def buffer_at(address: int, size: int) -> Any:
+        """The float64 array of ``size`` items at the raw ``address``, inside a kernel.
+
+        For the streaming entry points: an integer argument costs the call ~10 ns to
+        convert, an array ~50 ns (numba wraps every array it receives). The caller keeps
+        the array alive for as long as its address is used (a stream holds its buffer).
+        """
+        raise TypeError("buffer_at is for compiled kernels")
+
+    @overload(buffer_at)
+    def _buffer_at_compiled(address, size):
+        def impl(address, size):
+            return carray(_float64_pointer(address), size)
+
+        return impl

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from ahrskit._jit import njit
+from ahrskit._jit import buffer_at, njit
 
 NX = 8  # error-state dimension
 #: Nominal state kept per sample: q (4), b (3), v (2).
@@ -781,8 +781,8 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
 
 # samples of any stride (a column view of a recording is read correctly); the entry point
 # checks the dtype, not the number of dimensions: callers pass shape (3,)
-STREAM_SIG_9D = "int64(float64[::1], float64[:], float64[:], float64[:], float64)"
-STREAM_SIG_6D = "int64(float64[::1], float64[:], float64[:], float64)"
+STREAM_SIG_9D = "int64(intp, float64[:], float64[:], float64[:], float64)"
+STREAM_SIG_6D = "int64(intp, float64[:], float64[:], float64)"
 
 
 @kernel
@@ -796,8 +796,8 @@ def stream_check(g, a, dt):
 
 
 @njit(error_model="numpy")
-def stream_step(b, g, a, m, dt):
-    """One 9-D sample on the streaming buffer (outputs at ``B_Q``, ``B_D``).
+def stream_step(address, g, a, m, dt):
+    """One 9-D sample on the streaming buffer at ``address`` (outputs at ``B_Q``, ``B_D``).
 
     Returns 0 when done; 1 (nothing done) on non-finite input, 2 on a wrong shape.
     """
@@ -811,16 +811,18 @@ def stream_step(b, g, a, m, dt):
     # a runtime (not literal) flag: the same compiled step as the batch loop (a literal
     # True would compile it once more)
     has_mag = m.shape[0] == 3
+    b = buffer_at(address, BUFFER_SIZE)
     step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], has_mag, dt)
     return 0
 
 
 @njit(error_model="numpy")
-def stream_step_6d(b, g, a, dt):
-    """One 6-D sample on the streaming buffer; returns as :func:`stream_step`."""
+def stream_step_6d(address, g, a, dt):
+    """One 6-D sample on the streaming buffer at ``address``; returns as :func:`stream_step`."""
     bad = stream_check(g, a, dt)
     if bad != 0:
         return bad
+    b = buffer_at(address, BUFFER_SIZE)
     has_mag = not dt > 0.0  # False, as a runtime value (see stream_step)
     step(b, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, has_mag, dt)
     return 0

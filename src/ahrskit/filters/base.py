@@ -15,7 +15,6 @@ cannot diverge. A method registers a :class:`MethodSpec`; :func:`ahrskit.estimat
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -84,7 +83,6 @@ def non_finite_message(gyr: Any, acc: Any, mag: Any, dt_s: float) -> str:
 
 
 _FLOAT64 = np.dtype(np.float64)
-_INF = math.inf
 
 
 def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
@@ -92,28 +90,28 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
                        fallback: Callable[..., NDArray[np.float64]]) -> Callable[..., Any]:
     """The per-sample ``update(gyr, acc, mag=None, dt=None)`` of a compiled stream.
 
-    ``step9(buf, gyr, acc, mag, dt_s)`` and ``step6(buf, gyr, acc, dt_s)`` are entry points
-    from :func:`compiled_entry` that run one sample on the stream's buffer, write the
-    quaternion into ``quat`` (a view of ``buf``) and return 0, 1 (NaN/inf or bad ``dt``: state
-    unchanged) or 2 (an input not of length 3). The closure is one Python call per sample:
-    it sends 1-D float64 arrays (``ndim``/``dtype`` attribute reads; an entry point would
-    misread any other layout) with a float ``dt`` in (0, inf) to the kernel and everything
-    else (lists, other dtypes, ``mag=None`` for a 9-D method, ``dt=None``) to ``fallback``
-    (the Estimator's converting path, which also words the errors), and returns a copy of
-    ``quat``.
+    ``step9(address, gyr, acc, mag, dt_s)`` and ``step6(address, gyr, acc, dt_s)`` are entry
+    points from :func:`compiled_entry` that run one sample on the stream's buffer ``buf``
+    (passed by its address: see :func:`ahrskit._jit.buffer_at`; the closure holds ``buf``),
+    write the quaternion into ``quat`` (a view of ``buf``) and return 0, 1 (NaN/inf, or
+    ``dt`` not in (0, inf): state unchanged) or 2 (an input not of length 3). The closure
+    is one Python call per sample: it sends 1-D float64 arrays (``ndim``/``dtype``
+    attribute reads; an entry point would misread any other layout) with a float ``dt``
+    to the kernel and everything else (lists, other dtypes, ``mag=None`` for a 9-D
+    method, ``dt=None``) to ``fallback`` (the Estimator's converting path, which also words
+    the errors), and returns a copy of ``quat``.
     """
-    copy, f64, inf = quat.copy, _FLOAT64, _INF
+    copy, f64, address = quat.copy, _FLOAT64, buf.ctypes.data
 
     def update(gyr, acc, mag=None, dt=dt_default_s):
         # one flat test (a mag or dt of None, lists, other dtypes: all to fallback)
         try:
             if (gyr.ndim != 1 or acc.ndim != 1 or mag.ndim != 1 or gyr.dtype is not f64
-                    or acc.dtype is not f64 or mag.dtype is not f64 or type(dt) is not float
-                    or not 0.0 < dt < inf):
+                    or acc.dtype is not f64 or mag.dtype is not f64 or type(dt) is not float):
                 return fallback(gyr, acc, mag, dt)
         except AttributeError:
             return fallback(gyr, acc, mag, dt)
-        bad = step9(buf, gyr, acc, mag, dt)
+        bad = step9(address, gyr, acc, mag, dt)
         if bad:
             if bad == 2:
                 return fallback(gyr, acc, mag, dt)
@@ -123,11 +121,11 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
     def update_6d(gyr, acc, mag=None, dt=dt_default_s):
         try:
             if (gyr.ndim != 1 or acc.ndim != 1 or gyr.dtype is not f64 or acc.dtype is not f64
-                    or type(dt) is not float or not 0.0 < dt < inf):
+                    or type(dt) is not float):
                 return fallback(gyr, acc, None, dt)
         except AttributeError:
             return fallback(gyr, acc, None, dt)
-        bad = step6(buf, gyr, acc, dt)
+        bad = step6(address, gyr, acc, dt)
         if bad:
             if bad == 2:
                 return fallback(gyr, acc, None, dt)
@@ -157,10 +155,11 @@ class CompiledStream:
         :class:`ahrskit.Estimator` ensures both); other lengths and non-finite values raise
         ``ValueError`` and leave the state unchanged.
         """
+        address = self._buf.ctypes.data
         if mag is None:
-            bad = self._step6(self._buf, gyr, acc, dt_s)
+            bad = self._step6(address, gyr, acc, dt_s)
         else:
-            bad = self._step9(self._buf, gyr, acc, mag, dt_s)
+            bad = self._step9(address, gyr, acc, mag, dt_s)
         if bad == 2:
             raise ValueError("update() takes one sample: gyr, acc (and mag) of shape (3,)")
         if bad:

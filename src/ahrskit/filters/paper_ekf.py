@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ahrskit._fastmath import fast_atan2, fast_atan2_inline, fast_sincos, fast_sincos_inline
-from ahrskit._jit import njit
+from ahrskit._jit import buffer_at, njit
 from ahrskit.filters.base import (
     CompiledStream,
     MethodSpec,
@@ -702,8 +702,8 @@ _B_C = STATE_SIZE
 _B_D = STATE_SIZE + COEF_SIZE
 _B_Q = _B_D + DIAG_SIZE
 BUFFER_SIZE = _B_Q + 4
-_STREAM_SIG = "int64(float64[::1], float64[:], float64[:], float64[:], float64)"
-_STREAM_SIG_6D = "int64(float64[::1], float64[:], float64[:], float64)"
+_STREAM_SIG = "int64(intp, float64[:], float64[:], float64[:], float64)"
+_STREAM_SIG_6D = "int64(intp, float64[:], float64[:], float64)"
 
 
 @njit(inline="always", error_model="numpy")
@@ -778,8 +778,8 @@ def store_stream_outputs(st, quat, diag, b):
 
 
 @njit(error_model="numpy")
-def stream_step(b, g, a, m, dt):
-    """One 9-D sample on the streaming buffer.
+def stream_step(address, g, a, m, dt):
+    """One 9-D sample on the streaming buffer at ``address`` (see :func:`buffer_at`).
 
     Returns 0, or (nothing done) 2 when an input is not of length 3, 1 on NaN/inf or bad dt.
     """
@@ -787,6 +787,7 @@ def stream_step(b, g, a, m, dt):
         return 2
     if not (finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
         return 1
+    b = buffer_at(address, BUFFER_SIZE)
     st, quat, diag = scalar_step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2],
                                  a[0], a[1], a[2], m[0], m[1], m[2], True, dt)
     store_stream_outputs(st, quat, diag, b)
@@ -794,12 +795,13 @@ def stream_step(b, g, a, m, dt):
 
 
 @njit(error_model="numpy")
-def stream_step_6d(b, g, a, dt):
-    """One 6-D sample on the streaming buffer; status as :func:`stream_step`."""
+def stream_step_6d(address, g, a, dt):
+    """One 6-D sample on the streaming buffer at ``address``; status as :func:`stream_step`."""
     if g.shape[0] != 3 or a.shape[0] != 3:
         return 2
     if not finite_sample(g, a, dt):
         return 1
+    b = buffer_at(address, BUFFER_SIZE)
     st, quat, diag = scalar_step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2],
                                  a[0], a[1], a[2], 0.0, 0.0, 0.0, False, dt)
     store_stream_outputs(st, quat, diag, b)
