@@ -114,6 +114,13 @@ def test_asin_matches_numpy_including_the_ends():
     assert math.isnan(fast_asin(1.0 + 1e-15)) and math.isnan(fast_asin(math.nan))
 
 
+def _run_without_jit(code):
+    """stdout of ``python -c code`` with ``AHRSKIT_DISABLE_JIT=1``."""
+    env = {**os.environ, "AHRSKIT_DISABLE_JIT": "1"}
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, check=True).stdout
+
+
 def test_pure_python_fallback_agrees():
     """With AHRSKIT_DISABLE_JIT=1 the same functions run as Python, to the same values."""
     code = (
@@ -122,10 +129,7 @@ def test_pure_python_fallback_agrees():
         "v += [fast_atan2(y, x) for y, x in ((1.0, -2.0), (-0.0, -1.0), (0.0, 0.0), (3.0, 4.0))]; "
         "v.append(fast_asin(0.9)); print(repr(v))"
     )
-    env = {**os.environ, "AHRSKIT_DISABLE_JIT": "1"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout
-    values = eval(out)  # a list of floats and tuples printed by repr
+    values = eval(_run_without_jit(code))  # a list of floats and tuples printed by repr
     expected = [fast_sincos(x) for x in (0.3, -2.5, 7.0, -0.0)]
     expected += [fast_atan2(y, x) for y, x in ((1.0, -2.0), (-0.0, -1.0), (0.0, 0.0), (3.0, 4.0))]
     expected.append(fast_asin(0.9))
@@ -214,9 +218,7 @@ def test_streams_by_address_run_the_same_without_jit():
         "    out.append(q.tolist())\n"
         "print(repr(out))\n"
     )
-    env = {**os.environ, "AHRSKIT_DISABLE_JIT": "1"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout
+    out = _run_without_jit(code)
     expected = []
     for method in ("paper-ekf", "mekf", "paper-ekf-6d"):
         est = ahrskit.Estimator(method, rate_hz=100.0)
