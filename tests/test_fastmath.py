@@ -227,3 +227,33 @@ def test_streams_by_address_run_the_same_without_jit():
             q = est.update(g, a, m)
         expected.append(q.tolist())
     np.testing.assert_allclose(np.array(eval(out)), np.array(expected), rtol=0, atol=1e-12)
+
+
+def test_pool_append_fills_rows_in_order_and_wraps():
+    from ahrskit._jit import POOL_SIZE, buffer_at, njit, pool_append
+
+    @njit(cache=False)
+    def append(address, pool_address, x):
+        return pool_append(buffer_at(address, 3), 2, pool_address, (x, 0.0, 0.0, 1.0))
+
+    buf, pool = np.zeros(3), np.zeros((POOL_SIZE, 4))
+    rows = [append(buf.ctypes.data, pool.ctypes.data, float(k)) for k in range(POOL_SIZE + 2)]
+    assert rows == [*range(POOL_SIZE), 0, 1]
+    assert pool[1, 0] == float(POOL_SIZE + 1) and pool[POOL_SIZE - 1, 0] == POOL_SIZE - 1.0
+    assert append(buf.ctypes.data, 0, 5.0) == 0 and buf[2] == 2.0  # no pool: counter kept
+
+
+def test_streamed_quaternions_are_distinct_arrays_across_pool_blocks():
+    import ahrskit
+    from ahrskit._jit import POOL_SIZE
+
+    for method in ("paper-ekf", "mekf"):
+        est = ahrskit.Estimator(method, rate_hz=100.0)
+        ref = ahrskit.Estimator(method, rate_hz=100.0)
+        kept = [est.update(*_sample(k)) for k in range(2 * POOL_SIZE + 3)]
+        copies = [ref._stream.update(*_sample(k), 0.01) for k in range(2 * POOL_SIZE + 3)]
+        np.testing.assert_array_equal(np.array(kept), np.array(copies))
+        kept[0][:] = 0.0  # a user's edit touches no other result and not the filter
+        np.testing.assert_array_equal(kept[1], copies[1])
+        last = est.update(*_sample(0))
+        np.testing.assert_array_equal(last, ref._stream.update(*_sample(0), 0.01))

@@ -41,6 +41,9 @@ else:
         return numba.njit(*args, **options)
 
 
+#: Quaternions per block of a stream's output pool (see :func:`pool_append`).
+POOL_SIZE = 64
+
 if JIT_DISABLED:
 
     def buffer_at(address: int, size: int) -> Any:
@@ -80,3 +83,33 @@ else:
             return carray(_float64_pointer(address), size)
 
         return impl
+
+
+
+def pool_append(b, slot, pool_address, quat):
+    """Write the quaternion ``quat`` (4-tuple) into the next row of a stream's output pool.
+
+    The pool is a (POOL_SIZE, 4) float64 array at ``pool_address`` (0: no pool, returns 0);
+    ``b[slot]`` counts its filled rows. Returns the row written; the counter wraps after
+    the last row, when the caller must hand over a new pool (rows once returned to a user
+    are never written again). A returned row is a fresh quaternion without a per-sample
+    allocation: a view costs the caller half of a copy. Plain Python, and compiled inline
+    into a kernel (like :func:`buffer_at`: after editing either, clear the numba caches of
+    the kernels that use them).
+    """
+    if pool_address == 0:
+        return 0
+    row = int(b[slot])
+    p = buffer_at(pool_address + 32 * row, 4)
+    p[0], p[1], p[2], p[3] = quat
+    b[slot] = float(row + 1) if row + 1 < POOL_SIZE else 0.0
+    return row
+
+
+if not JIT_DISABLED:
+
+    # a called function, not inline="always": inlined, numba 0.68 dropped the counter's store
+    # into a buffer_at array (tests/test_fastmath.py: the rows advance)
+    @overload(pool_append)
+    def _pool_append_compiled(b, slot, pool_address, quat):
+        return pool_append

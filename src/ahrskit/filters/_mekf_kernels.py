@@ -5,7 +5,9 @@ the cached function itself changes, not when a callee in another file does — a
 would run old code against new layouts. So every kernel that the filter and the smoother
 share lives here, and every cached function's callees are in this same file (no compiled
 import from elsewhere; the elementary functions below are written out here for the same
-reason).
+reason). The one exception: the streaming entry points' raw-memory primitives
+``ahrskit._jit.buffer_at`` and ``pool_append``, shared with paper-ekf (editing them needs a
+cache clear, as ``_jit`` says).
 
 Speed (issue 5): one float64 buffer ``b`` holds the state, the coefficients and the scratch
 memory (layout ``B_*``); kernels address it with constant offsets, so after inlining LLVM
@@ -25,7 +27,7 @@ import math
 
 import numpy as np
 
-from ahrskit._jit import buffer_at, njit
+from ahrskit._jit import buffer_at, njit, pool_append
 
 NX = 8  # error-state dimension
 #: Nominal state kept per sample: q (4), b (3), v (2).
@@ -90,7 +92,8 @@ D_VEL = 9  # 2
 D_INNM = 11
 D_MREF = 12  # 2
 DIAG_SIZE = 14
-BUFFER_SIZE = B_D + DIAG_SIZE
+B_POOL = B_D + DIAG_SIZE  # rows of the streaming output pool filled (see _jit.pool_append)
+BUFFER_SIZE = B_POOL + 1
 
 #: Gain rows frozen in the heading update: tilt (0, 1) and velocity (6, 7).
 FROZEN_BY_MAG = 0b11000011
@@ -781,31 +784,39 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
 
 # samples of any stride (a column view of a recording is read correctly); the entry point
 # checks the dtype, not the number of dimensions: callers pass shape (3,)
-STREAM_SIG_9D = "int64(intp, float64[:], float64[:], float64[:], float64)"
-STREAM_SIG_6D = "int64(intp, float64[:], float64[:], float64)"
+STREAM_SIG_9D = "int64(intp, intp, float64[:], float64[:], float64[:], float64)"
+STREAM_SIG_6D = "int64(intp, intp, float64[:], float64[:], float64)"
 
 
 @kernel
 def stream_check(g, a, dt):
-    """0 for valid (3,) gyro/acc samples and ``dt``; 2 for a wrong shape; 1 for non-finite."""
+    """0 for valid (3,) gyro/acc samples and ``dt``; -2 for a wrong shape; -1 for non-finite
+    values or a ``dt`` not in (0, inf)."""
     if g.shape[0] != 3 or a.shape[0] != 3:
-        return 2
+        return -2
     if math.isfinite(g[0] + g[1] + g[2] + a[0] + a[1] + a[2] + dt) and dt > 0.0:
         return 0
-    return 1
+    return -1
+
+
+@part
+def stream_output(b, pool_address):
+    """The quaternion of the step into the output pool; its row (see ``_jit.pool_append``)."""
+    return pool_append(b, B_POOL, pool_address, (b[B_Q], b[B_Q + 1], b[B_Q + 2], b[B_Q + 3]))
 
 
 @njit(error_model="numpy")
-def stream_step(address, g, a, m, dt):
+def stream_step(address, pool_address, g, a, m, dt):
     """One 9-D sample on the streaming buffer at ``address`` (outputs at ``B_Q``, ``B_D``).
 
-    Returns 0 when done; 1 (nothing done) on non-finite input, 2 on a wrong shape.
+    Returns the row of the output pool written; -1 (nothing done) on non-finite input,
+    -2 on a wrong shape.
     """
     bad = stream_check(g, a, dt)
     if bad == 0 and m.shape[0] != 3:
-        bad = 2
+        bad = -2
     if bad == 0 and not math.isfinite(m[0] + m[1] + m[2]):
-        bad = 1
+        bad = -1
     if bad != 0:
         return bad
     # a runtime (not literal) flag: the same compiled step as the batch loop (a literal
@@ -813,11 +824,11 @@ def stream_step(address, g, a, m, dt):
     has_mag = m.shape[0] == 3
     b = buffer_at(address, BUFFER_SIZE)
     step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], has_mag, dt)
-    return 0
+    return stream_output(b, pool_address)
 
 
 @njit(error_model="numpy")
-def stream_step_6d(address, g, a, dt):
+def stream_step_6d(address, pool_address, g, a, dt):
     """One 6-D sample on the streaming buffer at ``address``; returns as :func:`stream_step`."""
     bad = stream_check(g, a, dt)
     if bad != 0:
@@ -825,7 +836,7 @@ def stream_step_6d(address, g, a, dt):
     b = buffer_at(address, BUFFER_SIZE)
     has_mag = not dt > 0.0  # False, as a runtime value (see stream_step)
     step(b, g[0], g[1], g[2], a[0], a[1], a[2], 0.0, 0.0, 0.0, has_mag, dt)
-    return 0
+    return stream_output(b, pool_address)
 
 
 # --------------------------------------------------------------------------------------

@@ -22,6 +22,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from ahrskit._jit import POOL_SIZE
+
 __all__ = [
     "CompiledStream",
     "MethodSpec",
@@ -86,24 +88,30 @@ _FLOAT64 = np.dtype(np.float64)
 
 
 def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
-                       quat: NDArray[np.float64], dt_default_s: float, uses_mag: bool,
+                       dt_default_s: float, uses_mag: bool,
                        fallback: Callable[..., NDArray[np.float64]]) -> Callable[..., Any]:
     """The per-sample ``update(gyr, acc, mag=None, dt=None)`` of a compiled stream.
 
-    ``step9(address, gyr, acc, mag, dt_s)`` and ``step6(address, gyr, acc, dt_s)`` are entry
-    points from :func:`compiled_entry` that run one sample on the stream's buffer ``buf``
-    (passed by its address: see :func:`ahrskit._jit.buffer_at`; the closure holds ``buf``),
-    write the quaternion into ``quat`` (a view of ``buf``) and return 0, 1 (NaN/inf, or
-    ``dt`` not in (0, inf): state unchanged) or 2 (an input not of length 3). The closure
-    is one Python call per sample: it sends 1-D float64 arrays (``ndim``/``dtype``
-    attribute reads; an entry point would misread any other layout) with a float ``dt``
-    to the kernel and everything else (lists, other dtypes, ``mag=None`` for a 9-D
-    method, ``dt=None``) to ``fallback`` (the Estimator's converting path, which also words
-    the errors), and returns a copy of ``quat``.
+    ``step9(address, pool_address, gyr, acc, mag, dt_s)`` and ``step6(address, pool_address,
+    gyr, acc, dt_s)`` are entry points from :func:`compiled_entry` that run one sample on the
+    stream's buffer ``buf`` (passed by its address, see :func:`ahrskit._jit.buffer_at`: the
+    closure holds ``buf``), append the quaternion to the output pool (see
+    :func:`ahrskit._jit.pool_append`) and return its row, or -1 (NaN/inf, or ``dt`` not in
+    (0, inf): state unchanged) or -2 (an input not of length 3).
+
+    The closure is one Python call per sample. It sends 1-D float64 arrays (``ndim``/``dtype``
+    attribute reads; an entry point would misread any other layout) with a float ``dt`` to
+    the kernel, and everything else (lists, other dtypes, ``mag=None`` for a 9-D method,
+    ``dt=None``) to ``fallback`` (the Estimator's converting path, which also words the
+    errors). It returns the pool's row: a new (4,) array, never written again (a view of a
+    block of ``POOL_SIZE`` quaternions; a full block is replaced by a fresh one).
     """
-    copy, f64, address = quat.copy, _FLOAT64, buf.ctypes.data
+    f64, address, last = _FLOAT64, buf.ctypes.data, POOL_SIZE - 1
+    pool = np.empty((POOL_SIZE, 4))
+    pool_address = pool.ctypes.data
 
     def update(gyr, acc, mag=None, dt=dt_default_s):
+        nonlocal pool, pool_address
         # one flat test (a mag or dt of None, lists, other dtypes: all to fallback)
         try:
             if (gyr.ndim != 1 or acc.ndim != 1 or mag.ndim != 1 or gyr.dtype is not f64
@@ -111,26 +119,35 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
                 return fallback(gyr, acc, mag, dt)
         except AttributeError:
             return fallback(gyr, acc, mag, dt)
-        bad = step9(address, gyr, acc, mag, dt)
-        if bad:
-            if bad == 2:
+        row = step9(address, pool_address, gyr, acc, mag, dt)
+        if row < 0:
+            if row == -2:
                 return fallback(gyr, acc, mag, dt)
             raise ValueError(non_finite_message(gyr, acc, mag, dt))
-        return copy()
+        quat = pool[row]
+        if row == last:
+            pool = np.empty((POOL_SIZE, 4))
+            pool_address = pool.ctypes.data
+        return quat
 
     def update_6d(gyr, acc, mag=None, dt=dt_default_s):
+        nonlocal pool, pool_address
         try:
             if (gyr.ndim != 1 or acc.ndim != 1 or gyr.dtype is not f64 or acc.dtype is not f64
                     or type(dt) is not float):
                 return fallback(gyr, acc, None, dt)
         except AttributeError:
             return fallback(gyr, acc, None, dt)
-        bad = step6(address, gyr, acc, dt)
-        if bad:
-            if bad == 2:
+        row = step6(address, pool_address, gyr, acc, dt)
+        if row < 0:
+            if row == -2:
                 return fallback(gyr, acc, None, dt)
             raise ValueError(non_finite_message(gyr, acc, None, dt))
-        return copy()
+        quat = pool[row]
+        if row == last:
+            pool = np.empty((POOL_SIZE, 4))
+            pool_address = pool.ctypes.data
+        return quat
 
     return update if uses_mag else update_6d
 
@@ -157,12 +174,12 @@ class CompiledStream:
         """
         address = self._buf.ctypes.data
         if mag is None:
-            bad = self._step6(address, gyr, acc, dt_s)
+            status = self._step6(address, 0, gyr, acc, dt_s)
         else:
-            bad = self._step9(address, gyr, acc, mag, dt_s)
-        if bad == 2:
+            status = self._step9(address, 0, gyr, acc, mag, dt_s)
+        if status == -2:
             raise ValueError("update() takes one sample: gyr, acc (and mag) of shape (3,)")
-        if bad:
+        if status < 0:
             raise ValueError(non_finite_message(gyr, acc, mag, dt_s))
         return self._q.copy()
 
@@ -171,7 +188,7 @@ class CompiledStream:
 
         See :func:`fast_stream_update`.
         """
-        return fast_stream_update(self._step9, self._step6, self._buf, self._q, dt_default_s,
+        return fast_stream_update(self._step9, self._step6, self._buf, dt_default_s,
                                   uses_mag, fallback)
 
 

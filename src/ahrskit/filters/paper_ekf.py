@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ahrskit._fastmath import fast_atan2, fast_atan2_inline, fast_sincos, fast_sincos_inline
-from ahrskit._jit import buffer_at, njit
+from ahrskit._jit import buffer_at, njit, pool_append
 from ahrskit.filters.base import (
     CompiledStream,
     MethodSpec,
@@ -697,13 +697,14 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
 
 # --- streaming: one sample -------------------------------------------------------------------
 
-# Streaming buffer: [state | coefficients | diagnostics | quaternion]
+# Streaming buffer: [state | coefficients | diagnostics | quaternion | output pool counter]
 _B_C = STATE_SIZE
 _B_D = STATE_SIZE + COEF_SIZE
 _B_Q = _B_D + DIAG_SIZE
-BUFFER_SIZE = _B_Q + 4
-_STREAM_SIG = "int64(intp, float64[:], float64[:], float64[:], float64)"
-_STREAM_SIG_6D = "int64(intp, float64[:], float64[:], float64)"
+_B_POOL = _B_Q + 4
+BUFFER_SIZE = _B_POOL + 1
+_STREAM_SIG = "int64(intp, intp, float64[:], float64[:], float64[:], float64)"
+_STREAM_SIG_6D = "int64(intp, intp, float64[:], float64[:], float64)"
 
 
 @njit(inline="always", error_model="numpy")
@@ -778,34 +779,35 @@ def store_stream_outputs(st, quat, diag, b):
 
 
 @njit(error_model="numpy")
-def stream_step(address, g, a, m, dt):
+def stream_step(address, pool_address, g, a, m, dt):
     """One 9-D sample on the streaming buffer at ``address`` (see :func:`buffer_at`).
 
-    Returns 0, or (nothing done) 2 when an input is not of length 3, 1 on NaN/inf or bad dt.
+    Returns the row of the output pool written (see :func:`pool_append`), or (nothing done)
+    -2 when an input is not of length 3, -1 on NaN/inf or a ``dt`` not in (0, inf).
     """
     if g.shape[0] != 3 or a.shape[0] != 3 or m.shape[0] != 3:
-        return 2
+        return -2
     if not (finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
-        return 1
+        return -1
     b = buffer_at(address, BUFFER_SIZE)
     st, quat, diag = scalar_step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2],
                                  a[0], a[1], a[2], m[0], m[1], m[2], True, dt)
     store_stream_outputs(st, quat, diag, b)
-    return 0
+    return pool_append(b, _B_POOL, pool_address, quat)
 
 
 @njit(error_model="numpy")
-def stream_step_6d(address, g, a, dt):
-    """One 6-D sample on the streaming buffer at ``address``; status as :func:`stream_step`."""
+def stream_step_6d(address, pool_address, g, a, dt):
+    """One 6-D sample on the streaming buffer at ``address``; returns as :func:`stream_step`."""
     if g.shape[0] != 3 or a.shape[0] != 3:
-        return 2
+        return -2
     if not finite_sample(g, a, dt):
-        return 1
+        return -1
     b = buffer_at(address, BUFFER_SIZE)
     st, quat, diag = scalar_step(load_state(b), load_coefficients(b, _B_C), g[0], g[1], g[2],
                                  a[0], a[1], a[2], 0.0, 0.0, 0.0, False, dt)
     store_stream_outputs(st, quat, diag, b)
-    return 0
+    return pool_append(b, _B_POOL, pool_address, quat)
 
 
 def split_diagnostics(d: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
@@ -834,7 +836,7 @@ class PaperEkfStream(CompiledStream):
         self._buf = np.zeros(BUFFER_SIZE)
         self._buf[_B_C:_B_D] = coefficients(params)
         self._s = self._buf[:_B_C]
-        self._q = self._buf[_B_Q:]
+        self._q = self._buf[_B_Q:_B_POOL]
         self._step9 = compiled_entry(stream_step, _STREAM_SIG)
         self._step6 = compiled_entry(stream_step_6d, _STREAM_SIG_6D)
 
