@@ -5,9 +5,10 @@ the cached function itself changes, not when a callee in another file does — a
 would run old code against new layouts. So every kernel that the filter and the smoother
 share lives here, and every cached function's callees are in this same file (no compiled
 import from elsewhere; the elementary functions below are written out here for the same
-reason). The one exception: the streaming entry points' raw-memory primitives
-``ahrskit._jit.buffer_at`` and ``pool_append``, shared with paper-ekf (editing them needs a
-cache clear, as ``_jit`` says).
+reason). The exceptions are three primitives shared with paper-ekf, none a cached
+function: the streaming entry points' ``ahrskit._jit.buffer_at`` and ``pool_append``, and
+the smoother's ``ahrskit._fastmath.fma`` (an LLVM intrinsic). Editing them needs a cache
+clear, as their modules say.
 
 Speed (issue 5): one float64 buffer ``b`` holds the state, the coefficients and the scratch
 memory (layout ``B_*``); kernels address it with constant offsets, so after inlining LLVM
@@ -27,6 +28,7 @@ import math
 
 import numpy as np
 
+from ahrskit._fastmath import fma
 from ahrskit._jit import buffer_at, njit, pool_append
 
 NX = 8  # error-state dimension
@@ -852,6 +854,12 @@ def packed(i, j):
 
 
 @kernel
+def packed_sym(i, j):
+    """Index of :math:`P_{ij}` (any order) in the packed upper triangle."""
+    return packed(i, j) if i <= j else packed(j, i)
+
+
+@kernel
 def store_sample(b, xp, x, p, k):
     """Prior and posterior nominal states into ``xp[k]``, ``x[k]`` (NS,) and the packed
     covariance into ``p[k]`` (NP,)."""
@@ -882,8 +890,7 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
 
 
 # Backward-pass regions, after the filter's buffer (full row-major 8×8 unless said).
-Z_PK = BUFFER_SIZE  # P⁺_k
-Z_PS = Z_PK + 64  # P^s_{k+1}, then P^s_k
+Z_PS = BUFFER_SIZE  # P^s_{k+1}, then P^s_k
 Z_L = Z_PS + 64  # Cholesky factor of P⁻_{k+1} (lower triangle)
 Z_G = Z_L + 64  # F P⁺_k, then the gain Cᵀ in its place
 Z_D = Z_G + 64  # P^s_{k+1} - P⁻_{k+1}
@@ -895,10 +902,10 @@ SMOOTH_BUFFER_SIZE = Z_C + NX
 
 
 @part
-def prior_from_posterior(b, xp, acc, dt, rest, k):
+def prior_from_posterior(b, xp, pf, acc, dt, rest, k):
     r"""Recompute :math:`P^-_{k+1} = F P^+_k F^\top + Q` into the upper triangle at ``S_P``.
 
-    From the full :math:`P^+_k` at ``Z_PK``, as the forward pass did: :math:`R` of the prior
+    From :math:`P^+_k` (the packed ``pf[k]``), as the forward pass did: :math:`R` of the prior
     quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}`, the rest-dependent gyro noise of
     sample ``k``. Leaves :math:`R, \tilde a` in ``b``.
     """
@@ -912,7 +919,7 @@ def prior_from_posterior(b, xp, acc, dt, rest, k):
     b[W_AE + 2] = b[r + 6] * ax + b[r + 7] * ay + b[r + 8] * az
     for i in range(NX):
         for j in range(i, NX):
-            b[S_P + 8 * i + j] = b[Z_PK + 8 * i + j]
+            b[S_P + 8 * i + j] = pf[k, packed(i, j)]
     qg = b[B_C + C_RREST] if rest else b[B_C + C_QG]
     propagate_upper(b, qg, b[B_C + C_QB], b[B_C + C_QA], dt)
 
@@ -977,7 +984,7 @@ def prior_cholesky(b):
     for j in range(NX):
         d = b[Z_L + 9 * j]
         for m in range(j):
-            d -= b[Z_L + 8 * j + m] * b[Z_L + 8 * j + m]
+            d = fma(-b[Z_L + 8 * j + m], b[Z_L + 8 * j + m], d)
         if not d > 0.0:
             return False
         d = math.sqrt(d)
@@ -986,14 +993,14 @@ def prior_cholesky(b):
         for i in range(j + 1, NX):
             v = b[Z_L + 8 * i + j]
             for m in range(j):
-                v -= b[Z_L + 8 * i + m] * b[Z_L + 8 * j + m]
+                v = fma(-b[Z_L + 8 * i + m], b[Z_L + 8 * j + m], v)
             b[Z_L + 8 * i + j] = v * inv
     return True
 
 
 @part
-def transition_times_posterior(b, dt):
-    r""":math:`F P^+_k` (``Z_PK``, full) into ``Z_G``; :math:`R, \tilde a` from ``b``.
+def transition_times_posterior(b, pf, k, dt):
+    r""":math:`F P^+_k` (the packed ``pf[k]``) into ``Z_G``; :math:`R, \tilde a` from ``b``.
 
     :math:`F = I + E`, :math:`E_{θb} = -RΔt`, :math:`E_{vθ} = GΔt` (see
     :func:`transition_blocks`).
@@ -1002,16 +1009,16 @@ def transition_times_posterior(b, dt):
     g1, g2 = b[W_AE + 2] * dt, -b[W_AE + 1] * dt
     g3, g5 = -b[W_AE + 2] * dt, b[W_AE] * dt
     for j in range(NX):
-        m0, m1, m2 = b[Z_PK + j], b[Z_PK + 8 + j], b[Z_PK + 16 + j]
-        m3, m4, m5 = b[Z_PK + 24 + j], b[Z_PK + 32 + j], b[Z_PK + 40 + j]
+        m0, m1, m2 = pf[k, packed_sym(0, j)], pf[k, packed_sym(1, j)], pf[k, packed_sym(2, j)]
+        m3, m4, m5 = pf[k, packed_sym(3, j)], pf[k, packed_sym(4, j)], pf[k, packed_sym(5, j)]
         for i in range(3):
-            b[Z_G + 8 * i + j] = b[Z_PK + 8 * i + j] - dt * (
+            b[Z_G + 8 * i + j] = pf[k, packed_sym(i, j)] - dt * (
                 b[r + 3 * i] * m3 + b[r + 3 * i + 1] * m4 + b[r + 3 * i + 2] * m5)
         b[Z_G + 24 + j] = m3
         b[Z_G + 32 + j] = m4
         b[Z_G + 40 + j] = m5
-        b[Z_G + 48 + j] = b[Z_PK + 48 + j] + g1 * m1 + g2 * m2
-        b[Z_G + 56 + j] = b[Z_PK + 56 + j] + g3 * m0 + g5 * m2
+        b[Z_G + 48 + j] = pf[k, packed_sym(6, j)] + g1 * m1 + g2 * m2
+        b[Z_G + 56 + j] = pf[k, packed_sym(7, j)] + g3 * m0 + g5 * m2
 
 
 @part
@@ -1022,18 +1029,16 @@ def row8(b, o):
 
 @part
 def row8_add(r, lam, b, o):
-    """``r + λ b[o:o+8]`` (tuples; each entry its own dependency chain)."""
-    return (r[0] + lam * b[o], r[1] + lam * b[o + 1], r[2] + lam * b[o + 2],
-            r[3] + lam * b[o + 3], r[4] + lam * b[o + 4], r[5] + lam * b[o + 5],
-            r[6] + lam * b[o + 6], r[7] + lam * b[o + 7])
+    """``r + λ b[o:o+8]`` in fused multiply-adds (tuples; each entry its own chain)."""
+    return (fma(lam, b[o], r[0]), fma(lam, b[o + 1], r[1]), fma(lam, b[o + 2], r[2]),
+            fma(lam, b[o + 3], r[3]), fma(lam, b[o + 4], r[4]), fma(lam, b[o + 5], r[5]),
+            fma(lam, b[o + 6], r[6]), fma(lam, b[o + 7], r[7]))
 
 
 @part
 def row8_sub(r, lam, b, o):
-    """``r - λ b[o:o+8]`` (tuples)."""
-    return (r[0] - lam * b[o], r[1] - lam * b[o + 1], r[2] - lam * b[o + 2],
-            r[3] - lam * b[o + 3], r[4] - lam * b[o + 4], r[5] - lam * b[o + 5],
-            r[6] - lam * b[o + 6], r[7] - lam * b[o + 7])
+    """``r - λ b[o:o+8]`` (tuples, fused multiply-adds)."""
+    return row8_add(r, -lam, b, o)
 
 
 @part
@@ -1110,12 +1115,13 @@ def apply_correction(b, xf, k):
 
 
 @part
-def rts_covariance(b):
+def rts_covariance(b, pf, k):
     r""":math:`P^s_k = P^+_k + C(P^s_{k+1} - P^-_{k+1})C^\top` in place of ``Z_PS`` (full).
 
-    :math:`P^+_k` at ``Z_PK``, :math:`P^-_{k+1}` the upper triangle at ``S_P``, :math:`C^\top`
-    at ``Z_G``. Both products accumulate a whole row over the inner index (in order, in
-    registers); :math:`P^s_k` is computed in full and its upper triangle mirrored.
+    :math:`P^+_k` the packed ``pf[k]``, :math:`P^-_{k+1}` the upper triangle at ``S_P``,
+    :math:`C^\top` at ``Z_G``. Both products accumulate a whole row over the inner index (in
+    order, in registers, fused multiply-adds); :math:`P^s_k` is computed in full and its
+    upper triangle mirrored.
     """
     for i in range(NX):
         for j in range(i, NX):
@@ -1129,7 +1135,9 @@ def rts_covariance(b):
             t = row8_add(t, b[Z_D + 8 * a + m], b, Z_G + 8 * m)
         store_row8(b, Z_T + 8 * a, t)
     for a in range(NX):  # P^s = P⁺ + C T (C = Z_Gᵀ)
-        t = row8(b, Z_PK + 8 * a)
+        t = (pf[k, packed_sym(a, 0)], pf[k, packed_sym(a, 1)], pf[k, packed_sym(a, 2)],
+             pf[k, packed_sym(a, 3)], pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
+             pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
         for m in range(NX):
             t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
         store_row8(b, Z_PS + 8 * a, t)
@@ -1154,18 +1162,19 @@ def smooth_step(b, acc, dt, xp, xf, pf, rest, k):
 
     A prior that is not positive definite (degenerate) keeps the filtered estimate.
     """
+    prior_from_posterior(b, xp, pf, acc, dt, rest, k)
+    positive = prior_cholesky(b)
+    # independent of the factor: runs while its chain of square roots and divisions does
+    transition_times_posterior(b, pf, k, dt)
     error_of_prior(b, xp, k + 1)
-    unpack_full(pf, k, b, Z_PK)
-    prior_from_posterior(b, xp, acc, dt, rest, k)
-    if not prior_cholesky(b):
+    if not positive:
         for a in range(NS):
             b[Z_XS + a] = xf[k, a]
         unpack_full(pf, k, b, Z_PS)
         return
-    transition_times_posterior(b, dt)
     rts_gain(b)
     apply_correction(b, xf, k)
-    rts_covariance(b)
+    rts_covariance(b, pf, k)
 
 
 @kernel
