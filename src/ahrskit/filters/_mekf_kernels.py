@@ -890,7 +890,7 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
 
 
 # Backward-pass regions, after the filter's buffer (full row-major 8×8 unless said).
-Z_PS = BUFFER_SIZE  # P^s_{k+1}, then P^s_k
+Z_PS = BUFFER_SIZE  # P^s_{k+1}, then P^s_k (its upper triangle is the one read)
 Z_L = Z_PS + 64  # Cholesky factor of P⁻_{k+1} (lower triangle)
 Z_G = Z_L + 64  # F P⁺_k, then the gain Cᵀ in its place
 Z_D = Z_G + 64  # P^s_{k+1} - P⁻_{k+1}
@@ -1120,8 +1120,8 @@ def rts_covariance(b, pf, k):
 
     :math:`P^+_k` the packed ``pf[k]``, :math:`P^-_{k+1}` the upper triangle at ``S_P``,
     :math:`C^\top` at ``Z_G``. Both products accumulate a whole row over the inner index (in
-    order, in registers, fused multiply-adds); :math:`P^s_k` is computed in full and its
-    upper triangle mirrored.
+    order, in registers, fused multiply-adds); :math:`P^s_k` is computed in full, and only
+    its upper triangle is read (here, for :math:`P^s - P^-`): exactly symmetric.
     """
     for i in range(NX):
         for j in range(i, NX):
@@ -1141,7 +1141,6 @@ def rts_covariance(b, pf, k):
         for m in range(NX):
             t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
         store_row8(b, Z_PS + 8 * a, t)
-    mirror_covariance(b, Z_PS)
 
 
 @part
