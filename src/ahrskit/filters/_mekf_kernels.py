@@ -1183,7 +1183,7 @@ def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
     ``c`` the coefficients, ``acc`` (N, 3) and ``dt`` (N,) the forward pass's inputs, ``d_out``
     its diagnostics (the rest flags select the process noise of each recomputed prior). All
     of the step works on one buffer at constant offsets (``Z_*``): no aliasing for LLVM to
-    fear, so the 8-wide row operations vectorise.
+    fear, so the rows of the 8×8 products stay in registers.
     """
     n = xf.shape[0]
     b = np.zeros(SMOOTH_BUFFER_SIZE)
