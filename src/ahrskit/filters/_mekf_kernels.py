@@ -976,24 +976,29 @@ def unpack_full(p, k, b, o):
 
 @part
 def prior_cholesky(b):
-    """Lower Cholesky factor of :math:`P^-_{k+1}` (upper triangle at ``S_P``) at ``Z_L``;
-    False if not positive definite. The strict upper triangle of ``Z_L`` is not written."""
+    r""":math:`P^- = L D L^\top` of the prior (upper triangle at ``S_P``) at ``Z_L``: the unit
+    lower :math:`L` below the diagonal, :math:`1/D` on it, :math:`L D` above it (transposed);
+    False if not positive definite.
+
+    Left-looking, without square roots: the dependency chain from one column to the next is
+    one division and two multiply-adds.
+    """
     for i in range(NX):
         for j in range(i, NX):
             b[Z_L + 8 * j + i] = b[S_P + 8 * i + j]
     for j in range(NX):
         d = b[Z_L + 9 * j]
-        for m in range(j):
-            d = fma(-b[Z_L + 8 * j + m], b[Z_L + 8 * j + m], d)
+        for m in range(j):  # d_j = a_jj - Σ l_jm (l_jm d_m)
+            d = fma(-b[Z_L + 8 * j + m], b[Z_L + 8 * m + j], d)
         if not d > 0.0:
             return False
-        d = math.sqrt(d)
-        b[Z_L + 9 * j] = d
         inv = 1.0 / d
+        b[Z_L + 9 * j] = inv
         for i in range(j + 1, NX):
             v = b[Z_L + 8 * i + j]
-            for m in range(j):
-                v = fma(-b[Z_L + 8 * i + m], b[Z_L + 8 * j + m], v)
+            for m in range(j):  # v_ij = a_ij - Σ l_im (l_jm d_m)
+                v = fma(-b[Z_L + 8 * i + m], b[Z_L + 8 * m + j], v)
+            b[Z_L + 8 * j + i] = v  # l_ij d_j
             b[Z_L + 8 * i + j] = v * inv
     return True
 
@@ -1055,21 +1060,22 @@ def scaled8(r, s):
 
 @part
 def rts_gain(b):
-    r""":math:`C^\top = (P^-)^{-1} F P^+` in place of ``Z_G``, all columns at once.
+    r""":math:`C^\top = (P^-)^{-1} F P^+ = L^{-\top} D^{-1} L^{-1} F P^+` in place of ``Z_G``.
 
-    Forward then backward substitution with the Cholesky factor at ``Z_L``, a row of
-    right-hand sides at a time (eight independent chains, in registers).
+    Forward then backward substitution with the factor at ``Z_L`` (see
+    :func:`prior_cholesky`), a row of right-hand sides at a time (eight independent chains,
+    in registers); no division.
     """
     for a in range(NX):
         y = row8(b, Z_G + 8 * a)
         for m in range(a):
             y = row8_sub(y, b[Z_L + 8 * a + m], b, Z_G + 8 * m)
-        store_row8(b, Z_G + 8 * a, scaled8(y, 1.0 / b[Z_L + 9 * a]))
+        store_row8(b, Z_G + 8 * a, y)
     for a in range(NX - 1, -1, -1):
-        y = row8(b, Z_G + 8 * a)
+        y = scaled8(row8(b, Z_G + 8 * a), b[Z_L + 9 * a])
         for m in range(a + 1, NX):
             y = row8_sub(y, b[Z_L + 8 * m + a], b, Z_G + 8 * m)
-        store_row8(b, Z_G + 8 * a, scaled8(y, 1.0 / b[Z_L + 9 * a]))
+        store_row8(b, Z_G + 8 * a, y)
 
 
 @part
