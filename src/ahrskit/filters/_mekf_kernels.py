@@ -144,11 +144,15 @@ def rotvec_half(a2):
 def atan_series(t):
     r""":math:`\arctan t = \sum_k (-1)^k t^{2k+1}/(2k+1)` to :math:`t^{21}` for
     :math:`|t| ≤ 1/8` (truncation < 10⁻²⁰ relative)."""
-    z = t * t
-    p = (1.0 - z * (1.0 / 3.0 - z * (1.0 / 5.0 - z * (1.0 / 7.0 - z * (
+    return t * atan_ratio(t * t)
+
+
+@part
+def atan_ratio(z):
+    r""":math:`\arctan(t)/t` for :math:`z = t^2 ≤ 1/64` (the series of :func:`atan_series`)."""
+    return (1.0 - z * (1.0 / 3.0 - z * (1.0 / 5.0 - z * (1.0 / 7.0 - z * (
         1.0 / 9.0 - z * (1.0 / 11.0 - z * (1.0 / 13.0 - z * (1.0 / 15.0 - z * (
             1.0 / 17.0 - z * (1.0 / 19.0 - z * (1.0 / 21.0)))))))))))
-    return t * p
 
 
 @part
@@ -1090,8 +1094,13 @@ def error_of_prior(b, xp, k):
     ez = w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1
     if ew < 0.0:
         ew, ex, ey, ez = -ew, -ex, -ey, -ez
-    nv = math.sqrt(ex * ex + ey * ey + ez * ez)
-    f = 2.0 if nv < 1e-12 else 2.0 * atan2_small(nv, ew) / nv
+    nv2 = ex * ex + ey * ey + ez * ez
+    if 64.0 * nv2 <= ew * ew:  # |v|/w ≤ 1/8: 2 atan(|v|/w)/|v| = 2 atan_ratio(|v|²/w²)/w
+        inv = 1.0 / ew
+        f = 2.0 * inv * atan_ratio(nv2 * inv * inv)
+    else:
+        nv = math.sqrt(nv2)
+        f = 2.0 * math.atan2(nv, ew) / nv
     b[Z_DL], b[Z_DL + 1], b[Z_DL + 2] = f * ex, f * ey, f * ez
     for a in range(3, NS - 1):
         b[Z_DL + a] = b[Z_XS + a + 1] - xp[k, a + 1]
@@ -1140,13 +1149,23 @@ def rts_covariance(b, pf, k):
         for m in range(NX):
             t = row8_add(t, b[Z_D + 8 * a + m], b, Z_G + 8 * m)
         store_row8(b, Z_T + 8 * a, t)
-    for a in range(NX):  # P^s = P⁺ + C T (C = Z_Gᵀ)
+    for a in range(4):  # P^s = P⁺ + C T (C = Z_Gᵀ): rows 0-3 whole
         t = (pf[k, packed_sym(a, 0)], pf[k, packed_sym(a, 1)], pf[k, packed_sym(a, 2)],
              pf[k, packed_sym(a, 3)], pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
              pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
         for m in range(NX):
             t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
         store_row8(b, Z_PS + 8 * a, t)
+    for a in range(4, NX):  # rows 4-7: the upper triangle lies in columns 4-7
+        u = (pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
+             pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
+        for m in range(NX):
+            c = b[Z_G + 8 * m + a]
+            o = Z_T + 8 * m + 4
+            u = (fma(c, b[o], u[0]), fma(c, b[o + 1], u[1]), fma(c, b[o + 2], u[2]),
+                 fma(c, b[o + 3], u[3]))
+        o = Z_PS + 8 * a + 4
+        b[o], b[o + 1], b[o + 2], b[o + 3] = u
 
 
 @part
