@@ -980,18 +980,16 @@ def unpack_full(p, k, b, o):
 
 @part
 def prior_cholesky(b):
-    r""":math:`P^- = L D L^\top` of the prior (upper triangle at ``S_P``) at ``Z_L``: the unit
+    r""":math:`P^- = L D L^\top` of the prior (upper triangle at ``S_P``, read in place; kept)
+    at ``Z_L``: the unit
     lower :math:`L` below the diagonal, :math:`1/D` on it, :math:`L D` above it (transposed);
     False if not positive definite.
 
     Left-looking, without square roots: the dependency chain from one column to the next is
     one division and two multiply-adds.
     """
-    for i in range(NX):
-        for j in range(i, NX):
-            b[Z_L + 8 * j + i] = b[S_P + 8 * i + j]
     for j in range(NX):
-        d = b[Z_L + 9 * j]
+        d = b[S_P + 9 * j]
         for m in range(j):  # d_j = a_jj - Σ l_jm (l_jm d_m)
             d = fma(-b[Z_L + 8 * j + m], b[Z_L + 8 * m + j], d)
         if not d > 0.0:
@@ -999,7 +997,7 @@ def prior_cholesky(b):
         inv = 1.0 / d
         b[Z_L + 9 * j] = inv
         for i in range(j + 1, NX):
-            v = b[Z_L + 8 * i + j]
+            v = b[S_P + 8 * j + i]  # a_ij from the upper triangle
             for m in range(j):  # v_ij = a_ij - Σ l_im (l_jm d_m)
                 v = fma(-b[Z_L + 8 * i + m], b[Z_L + 8 * m + j], v)
             b[Z_L + 8 * j + i] = v  # l_ij d_j
