@@ -980,10 +980,9 @@ def unpack_full(p, k, b, o):
 
 @part
 def prior_cholesky(b):
-    r""":math:`P^- = L D L^\top` of the prior (upper triangle at ``S_P``, read in place; kept)
-    at ``Z_L``: the unit
-    lower :math:`L` below the diagonal, :math:`1/D` on it, :math:`L D` above it (transposed);
-    False if not positive definite.
+    r""":math:`P^- = L D L^\top` of the prior (upper triangle at ``S_P``, read in place and
+    kept) at ``Z_L``: the unit lower :math:`L` below the diagonal, :math:`1/D` on it,
+    :math:`L D` above it (transposed); False if not positive definite.
 
     Left-looking, without square roots: the dependency chain from one column to the next is
     one division and two multiply-adds.
