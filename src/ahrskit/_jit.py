@@ -85,7 +85,6 @@ else:
         return impl
 
 
-
 def pool_append(b, slot, pool_address, quat):
     """Write the quaternion ``quat`` (4-tuple) into the next row of a stream's output pool.
 
@@ -93,9 +92,9 @@ def pool_append(b, slot, pool_address, quat):
     ``b[slot]`` counts its filled rows. Returns the row written; the counter wraps after
     the last row, when the caller must hand over a new pool (rows once returned to a user
     are never written again). A returned row is a fresh quaternion without a per-sample
-    allocation: a view costs the caller half of a copy. Plain Python, and compiled inline
-    into a kernel (like :func:`buffer_at`: after editing either, clear the numba caches of
-    the kernels that use them).
+    allocation: a view costs the caller half of a copy. Plain Python, and compiled as a
+    called function for kernels (like :func:`buffer_at`: after editing either, clear the
+    numba caches of the kernels that use them).
     """
     if pool_address == 0:
         return 0

@@ -206,7 +206,9 @@ class Estimator:
 
         float64 arrays of shape (3,) go straight to the compiled step (a few type tests);
         anything else (lists, other dtypes) is converted first. paper-ekf rejects NaN/inf
-        with ``ValueError`` (tested in its compiled step, at no cost).
+        with ``ValueError`` (tested in its compiled step, at no cost). The result is a new
+        array, never written again (for the compiled methods a row of a block of 64 that
+        the stream fills in order).
         """
         if not (type(gyr) is _NDARRAY and type(acc) is _NDARRAY and gyr.shape == _SHAPE3
                 and acc.shape == _SHAPE3 and gyr.dtype is _FLOAT64 and acc.dtype is _FLOAT64):

@@ -391,7 +391,8 @@ class MekfStream(CompiledStream):
 
     State, coefficients, scratch and outputs live in one preallocated buffer;
     :meth:`update` calls the machine-code entry point of the compiled step (no type
-    dispatch; the buffer, the samples and ``dt``) and allocates only the returned copy.
+    dispatch; the buffer by its address, the samples and ``dt``) and returns a copy of the
+    quaternion (the Estimator's one-call path, :meth:`bind_update`: a row of an output pool).
     Inputs must be float64 arrays (the :class:`ahrskit.Estimator` ensures it); non-finite
     values raise ``ValueError`` (the state is then unchanged).
     """

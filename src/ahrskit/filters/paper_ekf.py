@@ -827,9 +827,11 @@ class PaperEkfStream(CompiledStream):
 
     State, coefficients, diagnostics and the quaternion live in one preallocated buffer;
     :meth:`update` calls the compiled entry point of :func:`stream_step` directly (no type
-    dispatch) and returns a copy of the quaternion. Inputs must be 1-D float64 arrays (the
-    entry point checks neither dtype nor ndim; :class:`ahrskit.Estimator` ensures both);
-    other lengths and non-finite values raise ``ValueError``.
+    dispatch; the buffer by its address) and returns a copy of the quaternion (the
+    Estimator's one-call path, :meth:`bind_update`, returns a row of an output pool
+    instead). Inputs must be 1-D float64 arrays (the entry point checks neither dtype nor
+    ndim; :class:`ahrskit.Estimator` ensures both); other lengths and non-finite values
+    raise ``ValueError``.
     """
 
     def __init__(self, params: PaperEkfParams, dt_s: float) -> None:
