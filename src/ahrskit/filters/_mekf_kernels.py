@@ -251,6 +251,15 @@ def rotation_into(a, o, r, ro):
     r[ro + 8] = 1.0 - 2.0 * (x * x + y * y)
 
 
+@part
+def earth_specific_force(b, ax, ay, az):
+    r""":math:`\tilde a = R a` (m/s²) into ``W_AE``, with :math:`R` at ``W_R``."""
+    r = W_R
+    b[W_AE] = b[r] * ax + b[r + 1] * ay + b[r + 2] * az
+    b[W_AE + 1] = b[r + 3] * ax + b[r + 4] * ay + b[r + 5] * az
+    b[W_AE + 2] = b[r + 6] * ax + b[r + 7] * ay + b[r + 8] * az
+
+
 @kernel
 def rotation_matrix(q, r):
     """Rotation matrix (row-major, (9,)) of the unit quaternion ``q`` into ``r``."""
@@ -655,10 +664,7 @@ def predict(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     b[W_TURN] = math.sqrt(wx * wx + wy * wy + wz * wz)
     rotvec_mul(b, S_Q, wx * dt, wy * dt, wz * dt, False)
     rotation_into(b, S_Q, b, W_R)
-    r = W_R
-    b[W_AE] = b[r] * ax + b[r + 1] * ay + b[r + 2] * az
-    b[W_AE + 1] = b[r + 3] * ax + b[r + 4] * ay + b[r + 5] * az
-    b[W_AE + 2] = b[r + 6] * ax + b[r + 7] * ay + b[r + 8] * az
+    earth_specific_force(b, ax, ay, az)
     b[S_V] += b[W_AE] * dt
     b[S_V + 1] += b[W_AE + 1] * dt
     # at rest (as of the previous sample) the angle error grows with the gyro's own noise
@@ -895,7 +901,7 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
 
 # Backward-pass regions, after the filter's buffer (full row-major 8×8 unless said).
 Z_PS = BUFFER_SIZE  # P^s_{k+1}, then P^s_k (its upper triangle is the one read)
-Z_L = Z_PS + 64  # Cholesky factor of P⁻_{k+1} (lower triangle)
+Z_L = Z_PS + 64  # LDLᵀ factor of P⁻_{k+1} (see prior_ldl)
 Z_G = Z_L + 64  # F P⁺_k, then the gain Cᵀ in its place
 Z_D = Z_G + 64  # P^s_{k+1} - P⁻_{k+1}
 Z_T = Z_D + 64  # (P^s_{k+1} - P⁻_{k+1}) Cᵀ
@@ -916,11 +922,7 @@ def prior_from_posterior(b, xp, pf, acc, dt, rest, k):
     for a in range(4):
         b[S_Q + a] = xp[k + 1, S_Q + a]
     rotation_into(b, S_Q, b, W_R)
-    r = W_R
-    ax, ay, az = acc[k + 1, 0], acc[k + 1, 1], acc[k + 1, 2]
-    b[W_AE] = b[r] * ax + b[r + 1] * ay + b[r + 2] * az
-    b[W_AE + 1] = b[r + 3] * ax + b[r + 4] * ay + b[r + 5] * az
-    b[W_AE + 2] = b[r + 6] * ax + b[r + 7] * ay + b[r + 8] * az
+    earth_specific_force(b, acc[k + 1, 0], acc[k + 1, 1], acc[k + 1, 2])
     for i in range(NX):
         for j in range(i, NX):
             b[S_P + 8 * i + j] = pf[k, packed(i, j)]
@@ -979,7 +981,7 @@ def unpack_full(p, k, b, o):
 
 
 @part
-def prior_cholesky(b):
+def prior_ldl(b):
     r""":math:`P^- = L D L^\top` of the prior (upper triangle at ``S_P``, read in place and
     kept) at ``Z_L``: the unit lower :math:`L` below the diagonal, :math:`1/D` on it,
     :math:`L D` above it (transposed); False if not positive definite.
@@ -1064,7 +1066,7 @@ def rts_gain(b):
     r""":math:`C^\top = (P^-)^{-1} F P^+ = L^{-\top} D^{-1} L^{-1} F P^+` in place of ``Z_G``.
 
     Forward then backward substitution with the factor at ``Z_L`` (see
-    :func:`prior_cholesky`), a row of right-hand sides at a time (eight independent chains,
+    `prior_ldl`), a row of right-hand sides at a time (eight independent chains,
     in registers); no division.
     """
     for a in range(NX):
@@ -1184,7 +1186,7 @@ def smooth_step(b, acc, dt, xp, xf, pf, rest, k):
     A prior that is not positive definite (degenerate) keeps the filtered estimate.
     """
     prior_from_posterior(b, xp, pf, acc, dt, rest, k)
-    positive = prior_cholesky(b)
+    positive = prior_ldl(b)
     # independent of the factor: runs while its chain of square roots and divisions does
     transition_times_posterior(b, pf, k, dt)
     error_of_prior(b, xp, k + 1)

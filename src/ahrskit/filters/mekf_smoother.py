@@ -15,7 +15,8 @@ horizontal pseudo-velocity), from the last sample to the first:
     x^s_k &= x^+_k \oplus C_k δ_{k+1}\\
     P^s_k &= P^+_k + C_k (P^s_{k+1} - P^-_{k+1}) C_k^\top
 
-(:math:`C_k` from a Cholesky factorisation of :math:`P^-_{k+1}`, 8×8, no inverse formed).
+(:math:`C_k` from an :math:`LDL^\top` factorisation of :math:`P^-_{k+1}`, 8×8, no inverse
+formed).
 The gyro bias is smoothed with the attitude, so a bias learned late (at a final rest)
 corrects the beginning; an external acceleration or a magnetic disturbance is bridged
 from both sides by the gyro. Memory: about 0.6 kB per sample (the posterior covariances as packed
@@ -75,7 +76,7 @@ PRESETS = {"default": DEFAULT, "mekf": mekf.DEFAULT}
 #: The 6-D smoother shares ``mekf-6d``'s preset (inclination 0.545°, vqf offline 6-D 0.549°).
 PRESETS_6D = mekf.PRESETS_6D
 
-# The kernels (forward, smooth, Cholesky) are in ``_mekf_kernels`` with the filter's step:
+# The kernels (forward, smooth, the factorisations) are in ``_mekf_kernels`` with the filter's step:
 # numba's disk cache only notices edits to a cached function's own file, so everything a
 # cached kernel calls lives in that one file and all of it is cached safely.
 _KERNELS = K
