@@ -157,8 +157,8 @@ def atan_ratio(z):
 
 @part
 def atan2_small(y, x):
-    r"""``atan2(y, x)``; for :math:`x > 0, |y| ≤ x/8` (a heading innovation, a smoother
-    correction) by :func:`atan_series` of :math:`t = y/x`; else libm."""
+    r"""``atan2(y, x)``; for :math:`x > 0, |y| ≤ x/8` (a heading innovation) by
+    :func:`atan_series` of :math:`t = y/x`; else libm."""
     if x > 0.0 and abs(y) <= 0.125 * x:
         return atan_series(y / x)
     return math.atan2(y, x)
@@ -1187,7 +1187,7 @@ def smooth_step(b, acc, dt, xp, xf, pf, rest, k):
     """
     prior_from_posterior(b, xp, pf, acc, dt, rest, k)
     positive = prior_ldl(b)
-    # independent of the factor: runs while its chain of square roots and divisions does
+    # independent of the factor: runs while its chain of divisions does
     transition_times_posterior(b, pf, k, dt)
     error_of_prior(b, xp, k + 1)
     if not positive:
