@@ -12,6 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ahrskit._jit import njit
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2
 
 #: No MEMS gyro of this class measures beyond ±2000 °/s = 34.9 rad/s; a larger value means °/s.
@@ -37,7 +38,7 @@ def as_samples(x: ArrayLike, name: str, n: int | None = None) -> NDArray[np.floa
         raise ValueError(f"{name} has {arr.shape[0]} samples but gyr has {n}; lengths must match")
     # one pass without a temporary: the sum is finite unless some element is NaN/inf (or the
     # sum overflows, in which case the exact test below decides)
-    if not np.isfinite(np.sum(arr)):
+    if not math.isfinite(_sum(arr.reshape(-1))):
         bad = ~np.isfinite(arr)
         if bad.any():
             row = int(np.argwhere(bad)[0, 0])
@@ -45,15 +46,54 @@ def as_samples(x: ArrayLike, name: str, n: int | None = None) -> NDArray[np.floa
     return arr
 
 
-#: The unit checks look at the median norm of at most this many evenly spaced samples (the
-#: bands are an order of magnitude wide, a subsample decides as well as all the data).
+#: The unit checks of acc and mag look at the norms of at most this many evenly spaced samples
+#: (the bands are an order of magnitude wide, a subsample decides as well as all the data).
 UNIT_CHECK_SAMPLES = 4096
 
 
+@njit(error_model="numpy", fastmath={"reassoc"})
+def _sum(values):
+    """Sum of a 1-D array in any order (vectorised): finite unless a value is NaN/inf."""
+    total = 0.0
+    for i in range(values.shape[0]):
+        total += values[i]
+    return total
+
+
+@njit(error_model="numpy", fastmath={"reassoc"})
+def _count_beyond(values, limit):
+    """How many values of a 1-D array have |v| > ``limit`` (vectorised; NaN counts not)."""
+    count = 0
+    for i in range(values.shape[0]):
+        count += abs(values[i]) > limit
+    return count
+
+
+@njit(error_model="numpy")
+def _norm_band_counts(x, step, low, high):
+    """(rows seen, rows with |x| < ``low``, rows with |x| > ``high``) over ``x[::step]``."""
+    below = above = 0
+    for i in range(0, x.shape[0], step):
+        norm2 = x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1] + x[i, 2] * x[i, 2]
+        below += norm2 < low * low
+        above += norm2 > high * high
+    return (x.shape[0] + step - 1) // step, below, above
+
+
+def _subsample_step(n: int) -> int:
+    return max(1, n // UNIT_CHECK_SAMPLES)
+
+
 def _median_norm(x: NDArray[np.float64]) -> float:
-    step = max(1, x.shape[0] // UNIT_CHECK_SAMPLES)
-    sub = x[::step]
+    sub = x[:: _subsample_step(x.shape[0])]
     return float(np.median(np.sqrt(np.einsum("ij,ij->i", sub, sub))))
+
+
+def _median_norm_in(x: NDArray[np.float64], band: tuple[float, float]) -> bool:
+    """Whether the median norm of the subsample lies in ``band``: no more than half of the
+    norms below it and no more than half above (counts, no sort)."""
+    seen, below, above = _norm_band_counts(x, _subsample_step(x.shape[0]), *band)
+    return 2 * below <= seen and 2 * above <= seen
 
 
 def check_units(
@@ -62,29 +102,27 @@ def check_units(
     """Raise ``ValueError`` when a signal is plainly not in rad/s, m/s² or µT.
 
     Peak |gyr| over all samples; median norms of acc and mag over at most
-    :data:`UNIT_CHECK_SAMPLES` evenly spaced samples (cost ~1 ns/sample in all).
+    :data:`UNIT_CHECK_SAMPLES` evenly spaced samples (cost ~0.3 ns/sample in all). The
+    median is tested against its band by counting (median < lo when more than half of the
+    norms are below lo); the median itself is computed only for the error message.
     """
-    peak = max(float(gyr.max()), -float(gyr.min()))  # max |gyr| without a temporary
-    if peak > MAX_GYRO_RAD_S:
+    if _count_beyond(gyr.reshape(-1), MAX_GYRO_RAD_S):
+        peak = float(np.max(np.abs(gyr)))
         raise ValueError(
             f"gyr reaches {peak:.1f}, beyond any MEMS gyro range in rad/s "
             f"({MAX_GYRO_RAD_S} rad/s = 2000 °/s): is it in °/s? multiply by π/180"
         )
-    acc_norm = _median_norm(acc)
-    lo, hi = ACC_NORM_BAND_M_S2
-    if not lo <= acc_norm <= hi:
+    if not _median_norm_in(acc, ACC_NORM_BAND_M_S2):
+        acc_norm = _median_norm(acc)
         hint = " (looks like g: multiply by 9.80665)" if 0.2 < acc_norm < 4 else ""
         raise ValueError(
             f"acc has median norm {acc_norm:.3g}, expected about {STANDARD_GRAVITY_M_S2} m/s²{hint}"
         )
-    if mag is not None:
-        mag_norm = _median_norm(mag)
-        lo, hi = MAG_NORM_BAND_UT
-        if not lo <= mag_norm <= hi:
-            raise ValueError(
-                f"mag has median norm {mag_norm:.3g}, expected the Earth's field in µT (22–67): "
-                "gauss × 100 = µT, nT / 1000 = µT"
-            )
+    if mag is not None and not _median_norm_in(mag, MAG_NORM_BAND_UT):
+        raise ValueError(
+            f"mag has median norm {_median_norm(mag):.3g}, expected the Earth's field in µT "
+            "(22–67): gauss × 100 = µT, nT / 1000 = µT"
+        )
 
 
 def sample_periods(n: int, rate_hz: float | None, t_s: ArrayLike | None) -> NDArray[np.float64]:

@@ -347,43 +347,54 @@ def fold_tilt(roll, pitch, p01):
 
 
 @njit(inline="always", error_model="numpy")
-def exact_tilt_rotation(shr, chr_, shp, chp, dw, dx, dy, dz):
-    r"""Eq. 1–3 integrated exactly over one step, without yaw.
-
-    With q(x) = q_z(ψ) ⊗ r, r = q_y(θ) ⊗ q_x(φ), the product q(x) ⊗ exp(ωΔt/2) has the roll
-    and pitch of r ⊗ exp(ωΔt/2) and the yaw ψ + ψ_r: a rotation about z on the left only
-    turns the first column of the rotation matrix. ``(dw, dx, dy, dz)`` is exp(ωΔt/2)
-    (:func:`rotation_step`). Returns (φ', θ', R₁₀, R₀₀) of r ⊗ exp(ωΔt/2), with
-    ψ_r = atan2(R₁₀, R₀₀) (left to :func:`yaw_increment`). Pitch as
-    atan2(−R₂₀, hypot(R₂₁, R₂₂)) is accurate at ±90°; no 1/cos θ anywhere.
-    """
-    qw, qx, qy, qz = chp * chr_, chp * shr, shp * chr_, -shp * shr
-    w = qw * dw - qx * dx - qy * dy - qz * dz
-    x = qw * dx + qx * dw + qy * dz - qz * dy
-    y = qw * dy - qx * dz + qy * dw + qz * dx
-    z = qw * dz + qx * dy - qy * dx + qz * dw
-    r00 = 1.0 - 2.0 * (y * y + z * z)
-    r10 = 2.0 * (w * z + x * y)
-    roll = fast_atan2_inline(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = fast_atan2_inline(2.0 * (w * y - z * x), math.sqrt(r00 * r00 + r10 * r10))
-    return roll, pitch, r10, r00
+def rotation_matrix_step(rx, ry, rz):
+    r"""The rotation matrix of :math:`\exp(r/2)` (:func:`rotation_step`), row by row (9 floats)."""
+    w, x, y, z = rotation_step(rx, ry, rz)
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
 @njit(inline="always", error_model="numpy")
-def predict_tilt(t, q, gx, gy, gz, dq, dt, exact):
+def exact_tilt_rotation(sr, cr, sp, cp, d):
+    r"""Eq. 1–3 integrated exactly over one step, without yaw.
+
+    With R = R_z(ψ) T, T = R_y(θ) R_x(φ), the step gives R' = R ΔR (``d``: ΔR row by row,
+    :func:`rotation_matrix_step`). Roll and pitch live in the third row of R, which yaw does
+    not touch: g' = g ΔR with g = (−sin θ, sin φ cos θ, cos φ cos θ), and φ' = atan2(g'₁, g'₂),
+    θ' = atan2(−g'₀, hypot(g'₁, g'₂)) (accurate at ±90°; no 1/cos θ anywhere). A rotation
+    about z on the left only turns the first column: the yaw changes by ψ_r = atan2(T'₁₀, T'₀₀)
+    of T' = T ΔR (left to :func:`yaw_increment`). Returns (φ', θ', T'₁₀, T'₀₀).
+
+    The third row is the short path from one sample's angles to the next (three products per
+    entry, one hypot); the first column does not feed the recursion.
+    """
+    g0, g1, g2 = -sp, sr * cp, cr * cp
+    n0 = g0 * d[0] + g1 * d[3] + g2 * d[6]
+    n1 = g0 * d[1] + g1 * d[4] + g2 * d[7]
+    n2 = g0 * d[2] + g1 * d[5] + g2 * d[8]
+    roll = fast_atan2_inline(n1, n2)
+    pitch = fast_atan2_inline(-n0, math.sqrt(n1 * n1 + n2 * n2))
+    t0, t1, t2 = cp, sp * sr, sp * cr  # first row of T; the second is (0, cos φ, −sin φ)
+    t00 = t0 * d[0] + t1 * d[3] + t2 * d[6]
+    t10 = cr * d[3] - sr * d[6]
+    return roll, pitch, t10, t00
+
+
+@njit(inline="always", error_model="numpy")
+def predict_tilt(t, q, gx, gy, gz, d, dt, exact):
     """EKF1 prediction: eq. 1–2 (exact or forward Euler), P⁻ = A P Aᵀ + Q.
 
-    ``t`` is the tilt tuple (see :func:`tilt_tuple`), ``dq`` the step rotation exp(ωΔt/2)
-    (used when ``exact``). Returns (φ, θ, p00, p01, p11, yaw_y,
+    ``t`` is the tilt tuple (see :func:`tilt_tuple`), ``d`` the step rotation ΔR of
+    exp(ωΔt/2) row by row (used when ``exact``). Returns (φ, θ, p00, p01, p11, yaw_y,
     yaw_x, folds): the yaw increment of the step is atan2(yaw_y, yaw_x) (exact) or yaw_y
     (Euler), plus ``folds``·π.
     """
-    roll, pitch, p00, p01, p11, sr, cr, sp, cp, shr, chr_, shp, chp = t
+    roll, pitch, p00, p01, p11, sr, cr, sp, cp = t[:9]
     u = sr * gy + cr * gz  # appears in eq. 1, 3 and in ∂φ̇/∂θ
     v = cr * gy - sr * gz  # eq. 2, and ∂φ̇/∂φ = tan θ · v
     if exact:
-        roll_n, pitch_n, yaw_y, yaw_x = exact_tilt_rotation(shr, chr_, shp, chp, dq[0], dq[1],
-                                                            dq[2], dq[3])
+        roll_n, pitch_n, yaw_y, yaw_x = exact_tilt_rotation(sr, cr, sp, cp, d)
         if abs(pitch + dt * v) > HALF_PI:  # the step went over the lock: folded triple
             p01 = -p01
     else:
@@ -446,9 +457,9 @@ def tilt_tuple(roll, pitch, p00, p01, p11):
 
 
 @njit(inline="always", error_model="numpy")
-def tilt_step(t, q, r_pitch, r_roll, exact, gx, gy, gz, dq, acc_roll, acc_pitch, dt):
+def tilt_step(t, q, r_pitch, r_roll, exact, gx, gy, gz, d, acc_roll, acc_pitch, dt):
     """EKF1, one sample: returns (tilt tuple, yaw_y, yaw_x, folds) (see :func:`predict_tilt`)."""
-    roll, pitch, p00, p01, p11, yaw_y, yaw_x, folds = predict_tilt(t, q, gx, gy, gz, dq, dt,
+    roll, pitch, p00, p01, p11, yaw_y, yaw_x, folds = predict_tilt(t, q, gx, gy, gz, d, dt,
                                                                    exact)
     roll, pitch, p00, p01, p11, folded = update_tilt(roll, pitch, p00, p01, p11, r_pitch,
                                                      r_roll, acc_roll, acc_pitch)
@@ -566,9 +577,10 @@ def refresh_cache(s):
 BLOCK = 128
 # Scratch rows of a block (structure of arrays: the vectorised passes read contiguous rows).
 (_W_GX, _W_GY, _W_GZ, _W_AX, _W_AY, _W_AZ, _W_MX, _W_MY, _W_MZ, _W_ROLL_A, _W_PITCH_A, _W_Q,
- _W_RA, _W_RR, _W_RM, _W_DW, _W_DX, _W_DY, _W_DZ, _W_SHR, _W_CHR, _W_SHP, _W_CHP, _W_YAW_Y,
- _W_YAW_X, _W_FOLDS, _W_DYAW, _W_MAG_YAW, _W_YAW) = range(29)
-_W_ROWS = 29
+ _W_RA, _W_RR, _W_RM, _W_SHR, _W_CHR, _W_SHP, _W_CHP, _W_YAW_Y, _W_YAW_X, _W_FOLDS, _W_DYAW,
+ _W_MAG_YAW, _W_YAW, _W_QW, _W_QX, _W_QY, _W_QZ) = range(29)
+_W_D = 29  # rows _W_D.._W_D + 8: the step rotation ΔR, row by row
+_W_ROWS = 38
 
 
 @njit(inline="always", error_model="numpy")
@@ -600,26 +612,56 @@ def prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out):
     if cf[_C_EXACT] != 0.0:
         for k in range(m):
             h = dt[i0 + k]
-            w[_W_DW, k], w[_W_DX, k], w[_W_DY, k], w[_W_DZ, k] = rotation_step(
+            (w[_W_D, k], w[_W_D + 1, k], w[_W_D + 2, k], w[_W_D + 3, k], w[_W_D + 4, k],
+             w[_W_D + 5, k], w[_W_D + 6, k], w[_W_D + 7, k], w[_W_D + 8, k]) = rotation_matrix_step(
                 w[_W_GX, k] * h, w[_W_GY, k] * h, w[_W_GZ, k] * h)
     for k in range(m):
         d_out[i0 + k, 0], d_out[i0 + k, 1] = w[_W_ROLL_A, k], w[_W_PITCH_A, k]
 
 
-@njit(error_model="numpy")
-def tilt_pass(t, cf, dt, i0, m, w, d_out):
-    """EKF1 over samples i0..i0+m (the recursive part): half angles, yaw parts, P diagonal."""
-    exact = cf[_C_EXACT] != 0.0
-    for k in range(m):
-        i = i0 + k
-        dq = (w[_W_DW, k], w[_W_DX, k], w[_W_DY, k], w[_W_DZ, k])
-        t, yaw_y, yaw_x, folds = tilt_step(t, w[_W_Q, k], w[_W_RA, k], w[_W_RR, k], exact,
-                                           w[_W_GX, k], w[_W_GY, k], w[_W_GZ, k], dq,
-                                           w[_W_ROLL_A, k], w[_W_PITCH_A, k], dt[i])
-        w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k] = t[9], t[10], t[11], t[12]
-        w[_W_YAW_Y, k], w[_W_YAW_X, k], w[_W_FOLDS, k] = yaw_y, yaw_x, folds
-        d_out[i, 3], d_out[i, 4] = t[2], t[4]  # variances; σ in output_pass
+@njit(inline="always", error_model="numpy")
+def tilt_sample(t, exact, dt, i0, k, w, d_out):
+    """EKF1 on sample i0+k of a block (the recursive part): half angles, yaw parts, P diagonal."""
+    d = (w[_W_D, k], w[_W_D + 1, k], w[_W_D + 2, k], w[_W_D + 3, k], w[_W_D + 4, k],
+         w[_W_D + 5, k], w[_W_D + 6, k], w[_W_D + 7, k], w[_W_D + 8, k])
+    t, yaw_y, yaw_x, folds = tilt_step(t, w[_W_Q, k], w[_W_RA, k], w[_W_RR, k], exact,
+                                       w[_W_GX, k], w[_W_GY, k], w[_W_GZ, k], d,
+                                       w[_W_ROLL_A, k], w[_W_PITCH_A, k], dt[i0 + k])
+    w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k] = t[9], t[10], t[11], t[12]
+    w[_W_YAW_Y, k], w[_W_YAW_X, k], w[_W_FOLDS, k] = yaw_y, yaw_x, folds
+    d_out[i0 + k, 3], d_out[i0 + k, 4] = t[2], t[4]  # variances; σ in output_pass
     return t
+
+
+@njit(inline="always", error_model="numpy")
+def heading_sample(yaw, py, has_mag, i0, k, w, d_out):
+    """EKF2 on sample i0+k of a block (the recursive part): row YAW; d_out[:, 2], d_out[:, 5]."""
+    mag_yaw = w[_W_MAG_YAW, k] if has_mag else math.nan
+    yaw, py = heading_step(yaw, py, w[_W_Q, k], w[_W_RM, k], w[_W_DYAW, k], mag_yaw, has_mag)
+    w[_W_YAW, k] = yaw
+    d_out[i0 + k, 2], d_out[i0 + k, 5] = mag_yaw, math.sqrt(py)
+    return yaw, py
+
+
+@njit(error_model="numpy")
+def recursion_pass(t, yaw, py, cf, has_mag, dt, i0, m, w, j0, n, v, d_out):
+    """EKF1 over block (i0, m, rows ``w``) beside EKF2 over the block before it (j0, n, ``v``).
+
+    The two recursions do not depend on each other within this pass (EKF2 of a block needs
+    EKF1 of that block, done in the pass before), so one loop runs both dependency chains at
+    once: EKF2's latency hides under EKF1's. Each chain sees its samples in order, as in
+    :func:`step`. Returns (tilt tuple, ψ, P_ψ).
+    """
+    exact = cf[_C_EXACT] != 0.0
+    both = min(m, n)
+    for k in range(both):
+        t = tilt_sample(t, exact, dt, i0, k, w, d_out)
+        yaw, py = heading_sample(yaw, py, has_mag, j0, k, v, d_out)
+    for k in range(both, m):
+        t = tilt_sample(t, exact, dt, i0, k, w, d_out)
+    for k in range(both, n):
+        yaw, py = heading_sample(yaw, py, has_mag, j0, k, v, d_out)
+    return t, yaw, py
 
 
 @njit(error_model="numpy")
@@ -640,28 +682,15 @@ def heading_measurement_pass(cf, mag, has_mag, i0, m, w):
 
 
 @njit(error_model="numpy")
-def heading_pass(yaw, py, has_mag, i0, m, w, d_out):
-    """EKF2 over samples i0..i0+m (the recursive part): row YAW; d_out[:, 2], d_out[:, 5]."""
-    for k in range(m):
-        i = i0 + k
-        mag_yaw = w[_W_MAG_YAW, k] if has_mag else math.nan
-        yaw, py = heading_step(yaw, py, w[_W_Q, k], w[_W_RM, k], w[_W_DYAW, k], mag_yaw,
-                               has_mag)
-        w[_W_YAW, k] = yaw
-        d_out[i, 2], d_out[i, 5] = mag_yaw, math.sqrt(py)
-    return yaw, py
-
-
-@njit(error_model="numpy")
 def output_pass(i0, m, w, q_out, d_out):
     """Quaternions (rows DW..DZ reused) and σ of roll, pitch for samples i0..i0+m (vectorised)."""
     for k in range(m):
-        (w[_W_DW, k], w[_W_DX, k], w[_W_DY, k], w[_W_DZ, k]) = output_quaternion(
+        (w[_W_QW, k], w[_W_QX, k], w[_W_QY, k], w[_W_QZ, k]) = output_quaternion(
             w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k], w[_W_YAW, k])
     for k in range(m):
         i = i0 + k
-        q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = (w[_W_DW, k], w[_W_DX, k],
-                                                              w[_W_DY, k], w[_W_DZ, k])
+        q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = (w[_W_QW, k], w[_W_QX, k],
+                                                              w[_W_QY, k], w[_W_QZ, k])
         d_out[i, 3], d_out[i, 4] = math.sqrt(d_out[i, 3]), math.sqrt(d_out[i, 4])
 
 
@@ -670,27 +699,35 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
     """Batch ``paper-ekf`` (``mag`` may be a (1, 3) dummy when ``has_mag`` is False).
 
     ``q_out`` (N, 4) and ``d_out`` (N, DIAG_SIZE). Per block of :data:`BLOCK` samples:
-    eq. 4–5 (vectorised), EKF1 (serial), yaw increments and eq. 6–8 (vectorised), EKF2
-    (serial), quaternions (vectorised). Only the two recursions are serial, and they are
+    eq. 4–5 (vectorised); EKF1 of the block beside EKF2 of the block before it (serial,
+    :func:`recursion_pass`); quaternions of the block before (vectorised); yaw increments
+    and eq. 6–8 of the block (vectorised). Only the two recursions are serial, and they are
     short: the transcendental functions of a sample that do not feed its own recursion run
-    4–8 samples per instruction. The same functions as :func:`step`, in the same order.
+    4–8 samples per instruction. The same functions as :func:`step`, in the same order for
+    each recursion, so the same bits.
     """
     cf = load_coefficients(c, 0)
-    w = np.empty((_W_ROWS, BLOCK))
+    work = np.empty((2, _W_ROWS, BLOCK))  # two blocks in flight: EKF1's, and EKF2's (one behind)
     st = load_state(s)
     t, yaw, py, started = tilt_of_state(st), st[_S_YAW], st[_S_PY], st[_S_INIT] != 0.0
+    j0, n = 0, 0  # the block behind
     for i0 in range(0, gyr.shape[0], BLOCK):
         m = min(BLOCK, gyr.shape[0] - i0)
+        w, v = work[(i0 // BLOCK) % 2], work[(i0 // BLOCK + 1) % 2]
         prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out)
         if not started:
             j = i0 if has_mag else 0
             t, yaw, py = initial_attitude(cf, w[_W_ROLL_A, 0], w[_W_PITCH_A, 0], mag[j, 0],
                                           mag[j, 1], mag[j, 2], has_mag)
             started = True
-        t = tilt_pass(t, cf, dt, i0, m, w, d_out)
+        t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, i0, m, w, j0, n, v, d_out)
+        output_pass(j0, n, v, q_out, d_out)
         heading_measurement_pass(cf, mag, has_mag, i0, m, w)
-        yaw, py = heading_pass(yaw, py, has_mag, i0, m, w, d_out)
-        output_pass(i0, m, w, q_out, d_out)
+        j0, n = i0, m
+    if n > 0:
+        v = work[(j0 // BLOCK) % 2]
+        t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, j0, 0, v, j0, n, v, d_out)
+        output_pass(j0, n, v, q_out, d_out)
     if started:
         store_state(state_of(t, yaw, py), s)
 
@@ -723,8 +760,9 @@ def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         t, yaw, py = tilt_of_state(st), st[_S_YAW], st[_S_PY]
     exact = cf[_C_EXACT] != 0.0
     q, ra, r_roll, rm = measurement_noise(cf, dt, weight)
-    dq = rotation_step(gx * dt, gy * dt, gz * dt) if exact else (1.0, 0.0, 0.0, 0.0)
-    t, yaw_y, yaw_x, folds = tilt_step(t, q, ra, r_roll, exact, gx, gy, gz, dq, acc_roll,
+    d = (rotation_matrix_step(gx * dt, gy * dt, gz * dt) if exact
+         else (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
+    t, yaw_y, yaw_x, folds = tilt_step(t, q, ra, r_roll, exact, gx, gy, gz, d, acc_roll,
                                        acc_pitch, dt)
     dyaw = yaw_increment(yaw_y, yaw_x, folds, exact)
     mag_yaw = math.nan
@@ -753,9 +791,9 @@ def _scalar_twins(names: tuple[str, ...]) -> dict:
     return ns
 
 
-_SCALAR = _scalar_twins(("tilt_measurement", "rotation_step", "exact_tilt_rotation",
-                         "predict_tilt", "tilt_tuple", "tilt_step", "yaw_increment",
-                         "heading_measurement", "output_quaternion", "step"))
+_SCALAR = _scalar_twins(("tilt_measurement", "rotation_step", "rotation_matrix_step",
+                         "exact_tilt_rotation", "predict_tilt", "tilt_tuple", "tilt_step",
+                         "yaw_increment", "heading_measurement", "output_quaternion", "step"))
 #: :func:`step` with the fast functions called, not inlined (see :func:`_scalar_twins`);
 #: inlined into each streaming entry point (a called step measured 0.1 µs slower).
 scalar_step = _SCALAR["step"]
