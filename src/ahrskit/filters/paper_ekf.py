@@ -653,14 +653,11 @@ def recursion_pass(t, yaw, py, cf, has_mag, dt, i0, m, w, j0, n, v, d_out):
     :func:`step`. Returns (tilt tuple, ψ, P_ψ).
     """
     exact = cf[_C_EXACT] != 0.0
-    both = min(m, n)
-    for k in range(both):
-        t = tilt_sample(t, exact, dt, i0, k, w, d_out)
-        yaw, py = heading_sample(yaw, py, has_mag, j0, k, v, d_out)
-    for k in range(both, m):
-        t = tilt_sample(t, exact, dt, i0, k, w, d_out)
-    for k in range(both, n):
-        yaw, py = heading_sample(yaw, py, has_mag, j0, k, v, d_out)
+    for k in range(max(m, n)):  # one copy of each body (two would double the compile time)
+        if k < m:
+            t = tilt_sample(t, exact, dt, i0, k, w, d_out)
+        if k < n:
+            yaw, py = heading_sample(yaw, py, has_mag, j0, k, v, d_out)
     return t, yaw, py
 
 
@@ -710,7 +707,8 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
     work = np.empty((2, _W_ROWS, BLOCK))  # two blocks in flight: EKF1's, and EKF2's (one behind)
     st = load_state(s)
     t, yaw, py, started = tilt_of_state(st), st[_S_YAW], st[_S_PY], st[_S_INIT] != 0.0
-    j0, n = 0, 0  # the block behind
+    # the block behind; intp, not literal 0s (numba would compile literal specialisations too)
+    j0 = n = none = np.intp(0)
     for i0 in range(0, gyr.shape[0], BLOCK):
         m = min(BLOCK, gyr.shape[0] - i0)
         w, v = work[(i0 // BLOCK) % 2], work[(i0 // BLOCK + 1) % 2]
@@ -726,7 +724,7 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
         j0, n = i0, m
     if n > 0:
         v = work[(j0 // BLOCK) % 2]
-        t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, j0, 0, v, j0, n, v, d_out)
+        t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, j0, none, v, j0, n, v, d_out)
         output_pass(j0, n, v, q_out, d_out)
     if started:
         store_state(state_of(t, yaw, py), s)
