@@ -5,10 +5,10 @@ the cached function itself changes, not when a callee in another file does — a
 would run old code against new layouts. So every kernel that the filter and the smoother
 share lives here, and every cached function's callees are in this same file (no compiled
 import from elsewhere; the elementary functions below are written out here for the same
-reason). The exceptions are three primitives shared with paper-ekf, none a cached
-function: the streaming entry points' ``ahrskit._jit.buffer_at`` and ``pool_append``, and
-the smoother's ``ahrskit._fastmath.fma`` (an LLVM intrinsic). Editing them needs a cache
-clear, as their modules say.
+reason). The exceptions are primitives shared with other modules, none a cached function:
+the streaming entry points' ``ahrskit._jit.buffer_at`` and ``pool_append``, the smoother's
+``ahrskit._fastmath.fma`` and its 4-lane rows (``ahrskit._simd``, LLVM intrinsics). Editing
+them needs a cache clear, as their modules say.
 
 Speed (issue 5): one float64 buffer ``b`` holds the state, the coefficients and the scratch
 memory (layout ``B_*``); kernels address it with constant offsets, so after inlining LLVM
@@ -30,6 +30,7 @@ import numpy as np
 
 from ahrskit._fastmath import fma
 from ahrskit._jit import buffer_at, njit, pool_append
+from ahrskit._simd import v4_add, v4_fma, v4_load, v4_of, v4_scale, v4_store, v4_sub
 
 NX = 8  # error-state dimension
 #: Nominal state kept per sample: q (4), b (3), v (2).
@@ -1007,58 +1008,104 @@ def prior_ldl(b):
 
 
 @part
+def packed_row(pf, k, i):
+    """Row ``i`` of the symmetric matrix packed in ``pf[k]`` (see :func:`row8`)."""
+    return row8_of(pf[k, packed_sym(i, 0)], pf[k, packed_sym(i, 1)], pf[k, packed_sym(i, 2)],
+                   pf[k, packed_sym(i, 3)], pf[k, packed_sym(i, 4)], pf[k, packed_sym(i, 5)],
+                   pf[k, packed_sym(i, 6)], pf[k, packed_sym(i, 7)])
+
+
+@part
+def row8_combine(p, s, x, t, y):
+    """``p + s x + t y`` for rows ``p, x, y`` (the roundings of the scalar expression)."""
+    return (v4_add(v4_add(p[0], v4_scale(x[0], s)), v4_scale(y[0], t)),
+            v4_add(v4_add(p[1], v4_scale(x[1], s)), v4_scale(y[1], t)))
+
+
+@part
+def attitude_half(p, r0, r1, r2, m3, m4, m5, dt):
+    """One 4-lane half of :math:`P_i - Δt (r_0 P_3 + r_1 P_4 + r_2 P_5)`."""
+    return v4_sub(p, v4_scale(v4_add(v4_add(v4_scale(m3, r0), v4_scale(m4, r1)),
+                                     v4_scale(m5, r2)), dt))
+
+
+@part
+def attitude_row(b, p, i, m3, m4, m5, dt):
+    """Row ``i < 3`` of :math:`F P^+`: :math:`P_i - Δt (R_{i0} P_3 + R_{i1} P_4 + R_{i2} P_5)`
+    (the roundings of the scalar expression)."""
+    r0, r1, r2 = b[W_R + 3 * i], b[W_R + 3 * i + 1], b[W_R + 3 * i + 2]
+    return (attitude_half(p[0], r0, r1, r2, m3[0], m4[0], m5[0], dt),
+            attitude_half(p[1], r0, r1, r2, m3[1], m4[1], m5[1], dt))
+
+
+@part
 def transition_times_posterior(b, pf, k, dt):
-    r""":math:`F P^+_k` (the packed ``pf[k]``) into ``Z_G``; :math:`R, \tilde a` from ``b``.
+    r""":math:`F P^+_k` (the packed ``pf[k]``) into ``Z_G``, row by row; :math:`R, \tilde a`
+    from ``b``.
 
     :math:`F = I + E`, :math:`E_{θb} = -RΔt`, :math:`E_{vθ} = GΔt` (see
     :func:`transition_blocks`).
     """
-    r = W_R
-    g1, g2 = b[W_AE + 2] * dt, -b[W_AE + 1] * dt
-    g3, g5 = -b[W_AE + 2] * dt, b[W_AE] * dt
-    for j in range(NX):
-        m0, m1, m2 = pf[k, packed_sym(0, j)], pf[k, packed_sym(1, j)], pf[k, packed_sym(2, j)]
-        m3, m4, m5 = pf[k, packed_sym(3, j)], pf[k, packed_sym(4, j)], pf[k, packed_sym(5, j)]
-        for i in range(3):
-            b[Z_G + 8 * i + j] = pf[k, packed_sym(i, j)] - dt * (
-                b[r + 3 * i] * m3 + b[r + 3 * i + 1] * m4 + b[r + 3 * i + 2] * m5)
-        b[Z_G + 24 + j] = m3
-        b[Z_G + 32 + j] = m4
-        b[Z_G + 40 + j] = m5
-        b[Z_G + 48 + j] = pf[k, packed_sym(6, j)] + g1 * m1 + g2 * m2
-        b[Z_G + 56 + j] = pf[k, packed_sym(7, j)] + g3 * m0 + g5 * m2
+    m0, m1, m2 = packed_row(pf, k, 0), packed_row(pf, k, 1), packed_row(pf, k, 2)
+    m3, m4, m5 = packed_row(pf, k, 3), packed_row(pf, k, 4), packed_row(pf, k, 5)
+    store_row8(b, Z_G, attitude_row(b, m0, 0, m3, m4, m5, dt))
+    store_row8(b, Z_G + 8, attitude_row(b, m1, 1, m3, m4, m5, dt))
+    store_row8(b, Z_G + 16, attitude_row(b, m2, 2, m3, m4, m5, dt))
+    store_row8(b, Z_G + 24, m3)
+    store_row8(b, Z_G + 32, m4)
+    store_row8(b, Z_G + 40, m5)
+    store_row8(b, Z_G + 48, row8_combine(packed_row(pf, k, 6), b[W_AE + 2] * dt, m1,
+                                         -b[W_AE + 1] * dt, m2))
+    store_row8(b, Z_G + 56, row8_combine(packed_row(pf, k, 7), -b[W_AE + 2] * dt, m0,
+                                         b[W_AE] * dt, m2))
+
+
+# Rows of eight as pairs of 4-lane vectors (see ahrskit._simd): each operation is two AVX
+# instructions, and a row that accumulates over a loop stays in registers.
 
 
 @part
 def row8(b, o):
-    """``b[o:o+8]`` as a tuple: the row stays in registers while it accumulates."""
-    return b[o], b[o + 1], b[o + 2], b[o + 3], b[o + 4], b[o + 5], b[o + 6], b[o + 7]
+    """``b[o:o+8]`` as a row (two 4-lane vectors)."""
+    return v4_load(b, o), v4_load(b, o + 4)
+
+
+@part
+def row8_of(x0, x1, x2, x3, x4, x5, x6, x7):
+    """The row of eight floats."""
+    return v4_of(x0, x1, x2, x3), v4_of(x4, x5, x6, x7)
 
 
 @part
 def row8_add(r, lam, b, o):
-    """``r + λ b[o:o+8]`` in fused multiply-adds (tuples; each entry its own chain)."""
-    return (fma(lam, b[o], r[0]), fma(lam, b[o + 1], r[1]), fma(lam, b[o + 2], r[2]),
-            fma(lam, b[o + 3], r[3]), fma(lam, b[o + 4], r[4]), fma(lam, b[o + 5], r[5]),
-            fma(lam, b[o + 6], r[6]), fma(lam, b[o + 7], r[7]))
+    """``r + λ b[o:o+8]`` in fused multiply-adds (each entry its own chain)."""
+    return v4_fma(lam, v4_load(b, o), r[0]), v4_fma(lam, v4_load(b, o + 4), r[1])
+
+
+@part
+def row8_add_scaled(r, lam, b, o):
+    """``r + (b[o:o+8] λ)``: a product, then a sum (two roundings, unlike :func:`row8_add`)."""
+    return (v4_add(r[0], v4_scale(v4_load(b, o), lam)),
+            v4_add(r[1], v4_scale(v4_load(b, o + 4), lam)))
 
 
 @part
 def row8_sub(r, lam, b, o):
-    """``r - λ b[o:o+8]`` (tuples, fused multiply-adds)."""
+    """``r - λ b[o:o+8]`` (fused multiply-adds)."""
     return row8_add(r, -lam, b, o)
 
 
 @part
 def store_row8(b, o, r):
     """``b[o:o+8] = r``."""
-    b[o], b[o + 1], b[o + 2], b[o + 3], b[o + 4], b[o + 5], b[o + 6], b[o + 7] = r
+    v4_store(b, o, r[0])
+    v4_store(b, o + 4, r[1])
 
 
 @part
 def scaled8(r, s):
-    """``s r`` (tuple)."""
-    return r[0] * s, r[1] * s, r[2] * s, r[3] * s, r[4] * s, r[5] * s, r[6] * s, r[7] * s
+    """``s r``."""
+    return v4_scale(r[0], s), v4_scale(r[1], s)
 
 
 @part
@@ -1111,14 +1158,12 @@ def apply_correction(b, xf, k):
     :math:`Cδ` at ``Z_C``).
 
     :math:`(Cδ)_a = \sum_m C^\top_{ma} δ_m`, accumulated over :math:`m` (in order) for all
-    :math:`a` at once.
+    :math:`a` at once (a row of :math:`C^\top` at a time).
     """
-    for a in range(NX):
-        b[Z_C + a] = 0.0 + b[Z_G + a] * b[Z_DL]
+    c = row8_add_scaled(row8_of(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), b[Z_DL], b, Z_G)
     for m in range(1, NX):
-        dm = b[Z_DL + m]
-        for a in range(NX):
-            b[Z_C + a] += b[Z_G + 8 * m + a] * dm
+        c = row8_add_scaled(c, b[Z_DL + m], b, Z_G + 8 * m)
+    store_row8(b, Z_C, c)
     for a in range(NS):
         b[Z_XS + a] = xf[k, a]
     rotvec_mul(b, Z_XS + S_Q, b[Z_C], b[Z_C + 1], b[Z_C + 2], True)
@@ -1142,29 +1187,25 @@ def rts_covariance(b, pf, k):
             v = b[Z_PS + 8 * i + j] - b[S_P + 8 * i + j]
             b[Z_D + 8 * i + j] = v
             b[Z_D + 8 * j + i] = v
-    zero = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    zero = row8_of(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for a in range(NX):  # T = D Cᵀ
         t = zero
         for m in range(NX):
             t = row8_add(t, b[Z_D + 8 * a + m], b, Z_G + 8 * m)
         store_row8(b, Z_T + 8 * a, t)
     for a in range(4):  # P^s = P⁺ + C T (C = Z_Gᵀ): rows 0-3 whole
-        t = (pf[k, packed_sym(a, 0)], pf[k, packed_sym(a, 1)], pf[k, packed_sym(a, 2)],
-             pf[k, packed_sym(a, 3)], pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
-             pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
+        t = row8_of(pf[k, packed_sym(a, 0)], pf[k, packed_sym(a, 1)], pf[k, packed_sym(a, 2)],
+                    pf[k, packed_sym(a, 3)], pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
+                    pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
         for m in range(NX):
             t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
         store_row8(b, Z_PS + 8 * a, t)
     for a in range(4, NX):  # rows 4-7: the upper triangle lies in columns 4-7
-        u = (pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
-             pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
+        u = v4_of(pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
+                  pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
         for m in range(NX):
-            c = b[Z_G + 8 * m + a]
-            o = Z_T + 8 * m + 4
-            u = (fma(c, b[o], u[0]), fma(c, b[o + 1], u[1]), fma(c, b[o + 2], u[2]),
-                 fma(c, b[o + 3], u[3]))
-        o = Z_PS + 8 * a + 4
-        b[o], b[o + 1], b[o + 2], b[o + 3] = u
+            u = v4_fma(b[Z_G + 8 * m + a], v4_load(b, Z_T + 8 * m + 4), u)
+        v4_store(b, Z_PS + 8 * a + 4, u)
 
 
 @part
