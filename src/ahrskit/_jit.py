@@ -55,34 +55,33 @@ if JIT_DISABLED:
         return np.ctypeslib.as_array((ctypes.c_double * size).from_address(address))
 
 else:
-    from numba import carray, types
+    from numba import types
     from numba.extending import intrinsic, overload
 
+    _BUFFER_TYPE = types.Array(types.float64, 1, "C")
+
     @intrinsic
-    def _float64_pointer(typingctx, address):
-        """The integer ``address`` as a ``float64*`` (no check: see :func:`buffer_at`)."""
-        sig = types.CPointer(types.float64)(types.intp)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-        return sig, codegen
-
-    def buffer_at(address: int, size: int) -> Any:
+    def buffer_at(typingctx, address, size):
         """The float64 array of ``size`` items at the raw ``address``, inside a kernel.
 
         For the streaming entry points: an integer argument costs the call ~10 ns to
         convert, an array ~50 ns (numba wraps every array it receives). The caller keeps
         the array alive for as long as its address is used (a stream holds its buffer).
+        Like numba's ``carray`` (the array has no MemInfo), but an intrinsic, so that it
+        also works in kernels compiled without numba's runtime (``_nrt=False``).
         """
-        raise TypeError("buffer_at is for compiled kernels")
+        sig = _BUFFER_TYPE(types.intp, types.intp)
 
-    @overload(buffer_at)
-    def _buffer_at_compiled(address, size):
-        def impl(address, size):
-            return carray(_float64_pointer(address), size)
+        def codegen(context, builder, signature, args):
+            data = builder.inttoptr(args[0], context.get_value_type(
+                types.CPointer(types.float64)))
+            ary = context.make_array(_BUFFER_TYPE)(context, builder)
+            itemsize = context.get_constant(types.intp, 8)
+            context.populate_array(ary, data=data, shape=[args[1]], strides=[itemsize],
+                                   itemsize=itemsize, meminfo=None)
+            return ary._getvalue()
 
-        return impl
+        return sig, codegen
 
 
 def pool_append(b, slot, pool_address, quat):

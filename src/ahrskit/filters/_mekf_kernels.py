@@ -818,7 +818,7 @@ def stream_output(b, pool_address):
     return pool_append(b, B_POOL, pool_address, (b[B_Q], b[B_Q + 1], b[B_Q + 2], b[B_Q + 3]))
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)  # no runtime: see base.compiled_entry
 def stream_step(address, pool_address, g, a, m, dt):
     """One 9-D sample on the streaming buffer at ``address`` (outputs at ``B_Q``, ``B_D``).
 
@@ -840,7 +840,7 @@ def stream_step(address, pool_address, g, a, m, dt):
     return stream_output(b, pool_address)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)  # no runtime: see base.compiled_entry
 def stream_step_6d(address, pool_address, g, a, dt):
     """One 6-D sample on the streaming buffer at ``address``; returns as :func:`stream_step`."""
     bad = stream_check(g, a, dt)

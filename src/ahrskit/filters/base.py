@@ -69,6 +69,11 @@ def compiled_entry(kernel: Any, signature: str) -> Callable[..., Any]:
     point does not check dtypes). Compiled here, on first use (loaded from numba's cache
     after the first process), so that a program that never streams never compiles the
     streaming kernels. With ``AHRSKIT_DISABLE_JIT=1`` it is the Python function.
+
+    The streaming kernels are compiled without numba's runtime (``_nrt=False``): unboxing an
+    array argument then allocates no reference-counted MemInfo, ~0.1 µs a call less for
+    three samples. They allocate nothing and reach their buffer by address
+    (:func:`ahrskit._jit.buffer_at`), so they do not need it.
     """
     compile_ = getattr(kernel, "compile", None)
     if compile_ is None:

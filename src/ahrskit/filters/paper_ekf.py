@@ -814,7 +814,7 @@ def store_stream_outputs(st, quat, diag, b):
     b[_B_D], b[_B_D + 1], b[_B_D + 2], b[_B_D + 3], b[_B_D + 4], b[_B_D + 5] = diag
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)  # no runtime: see base.compiled_entry
 def stream_step(address, pool_address, g, a, m, dt):
     """One 9-D sample on the streaming buffer at ``address`` (see :func:`buffer_at`).
 
@@ -832,7 +832,7 @@ def stream_step(address, pool_address, g, a, m, dt):
     return pool_append(b, _B_POOL, pool_address, quat)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)  # no runtime: see base.compiled_entry
 def stream_step_6d(address, pool_address, g, a, dt):
     """One 6-D sample on the streaming buffer at ``address``; returns as :func:`stream_step`."""
     if g.shape[0] != 3 or a.shape[0] != 3:
