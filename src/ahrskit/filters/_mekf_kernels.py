@@ -1194,15 +1194,12 @@ def rts_covariance(b, pf, k):
             t = row8_add(t, b[Z_D + 8 * a + m], b, Z_G + 8 * m)
         store_row8(b, Z_T + 8 * a, t)
     for a in range(4):  # P^s = P⁺ + C T (C = Z_Gᵀ): rows 0-3 whole
-        t = row8_of(pf[k, packed_sym(a, 0)], pf[k, packed_sym(a, 1)], pf[k, packed_sym(a, 2)],
-                    pf[k, packed_sym(a, 3)], pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
-                    pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
+        t = packed_row(pf, k, a)
         for m in range(NX):
             t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
         store_row8(b, Z_PS + 8 * a, t)
     for a in range(4, NX):  # rows 4-7: the upper triangle lies in columns 4-7
-        u = v4_of(pf[k, packed_sym(a, 4)], pf[k, packed_sym(a, 5)],
-                  pf[k, packed_sym(a, 6)], pf[k, packed_sym(a, 7)])
+        u = packed_row(pf, k, a)[1]  # columns 4-7
         for m in range(NX):
             u = v4_fma(b[Z_G + 8 * m + a], v4_load(b, Z_T + 8 * m + 4), u)
         v4_store(b, Z_PS + 8 * a + 4, u)
