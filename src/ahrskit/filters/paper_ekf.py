@@ -599,7 +599,7 @@ def prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out):
     """The sample-only part of EKF1 for samples i0..i0+m (vectorised).
 
     Eq. 4–5 (rows ROLL_A, PITCH_A and d_out[:, 0:2]), the noise of the step (Q, RA, RR, RM)
-    and, for the exact propagation, the step rotation exp(ωΔt/2) (DW, DX, DY, DZ).
+    and, for the exact propagation, the step rotation ΔR of exp(ωΔt/2) (rows D..D+8).
     """
     for k in range(m):
         w[_W_AX, k], w[_W_AY, k], w[_W_AZ, k] = acc[i0 + k, 0], acc[i0 + k, 1], acc[i0 + k, 2]
@@ -680,7 +680,7 @@ def heading_measurement_pass(cf, mag, has_mag, i0, m, w):
 
 @njit(error_model="numpy")
 def output_pass(i0, m, w, q_out, d_out):
-    """Quaternions (rows DW..DZ reused) and σ of roll, pitch for samples i0..i0+m (vectorised)."""
+    """Quaternions (rows QW..QZ) and σ of roll, pitch for samples i0..i0+m (vectorised)."""
     for k in range(m):
         (w[_W_QW, k], w[_W_QX, k], w[_W_QY, k], w[_W_QZ, k]) = output_quaternion(
             w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k], w[_W_YAW, k])
