@@ -35,6 +35,8 @@ class Estimate(quaternion.EulerViews):
     diagnostics : dict[str, ndarray]
         Per-sample internal signals of the method (documented per method), e.g.
         ``"gyr_bias"`` (N, 3) rad/s, ``"rest"`` (N,) bool.
+    t_s : ndarray (N,) or None
+        Sample times in s (from ``t_s``, or ``k / rate_hz``); None where unknown.
     """
 
     quat: NDArray[np.float64]
@@ -42,6 +44,7 @@ class Estimate(quaternion.EulerViews):
     params: Any
     frame: str = "ENU"
     diagnostics: dict[str, NDArray[Any]] = field(default_factory=dict)
+    t_s: NDArray[np.float64] | None = None
 
 
 def _prepare(gyr, acc, mag, check_unit: bool):
@@ -104,12 +107,18 @@ def estimate(
     dt = sample_periods(gyr.shape[0], rate_hz, t_s)
     p = make_params(spec, preset, **params)
     quat, diagnostics = spec.batch(gyr, acc, mag if spec.uses_mag else None, dt, p)
+    times = (
+        np.asarray(t_s, dtype=np.float64)
+        if t_s is not None
+        else np.arange(gyr.shape[0], dtype=np.float64) / float(rate_hz)
+    )
     return Estimate(
         quat=quat if frame_ is EarthFrame.ENU else quaternion.to_frame(quat, frame_),
         method=method,
         params=p,
         frame=frame_.value,
         diagnostics=diagnostics,
+        t_s=times,
     )
 
 
