@@ -50,8 +50,8 @@ def test_broad_mat_and_hdf5_readers_on_the_full_data(broad_dir):
 
 
 def test_unknown_suffix_and_missing_file(tmp_path):
-    with pytest.raises(ValueError, match=r"trial\.txt.*unknown suffix '\.txt'"):
-        io.load(tmp_path / "trial.txt")
+    with pytest.raises(ValueError, match=r"trial\.xyz.*unknown recording suffix '\.xyz'"):
+        io.load(tmp_path / "trial.xyz")
     with pytest.raises(ValueError, match=r"nope\.hdf5: no such file"):
         io.load(tmp_path / "nope.hdf5")
 
@@ -203,40 +203,20 @@ def test_csv_reference_movement_seq(tmp_path):
 BAD_CSV = [
     # (body, expected message pattern)
     (
-        "t_s,gyr_x_rad_s,gyr_y_rad_s,gyr_z_rad_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2,temp_c\n",
-        r"line 1: unknown column 'temp_c'",
-    ),
-    (
         "t_s,gyr_x_rad_s,gyr_y_rad_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2\n0,0,0,0,0,9.8\n",
-        r"line 1: missing column\(s\) gyr_z_rad_s",
+        r"gyr has no column for axis z",
     ),
-    ("t_s,gyr_x_rad_s,gyr_y_rad_s,gyr_z_rad_s\n0,0,0,0\n", r"missing column\(s\) acc_x"),
+    ("t_s,gyr_x_rad_s,gyr_y_rad_s,gyr_z_rad_s\n0,0,0,0\n", r"no acc columns found"),
     (
-        "t_s,gyr_x_rad_s,gyr_y_rad_s,gyr_z_dps,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2\n",
+        "t_s,gyr_x_rad_s,gyr_y_rad_s,gyr_z_dps,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2\n0,0,0,0,0,0,9\n",
         r"gyr columns mix units",
-    ),
-    (
-        f"{SI_HEADER}\n0,0,0,0,0,0,9.8,20,0,-40\n0.1,0,0,0,0,x1,9.8,20,0,-40\n",
-        r"line 3: column 'acc_y_m_s2': non-numeric cell 'x1'",
-    ),
-    (
-        f"# c\n{SI_HEADER}\n0,0,0,0,0,0,9.8,20,0,-40\n0.1,0,0,0,0,0,9.8,20,0\n",
-        r"line 4: 9 cells but the header has 10 columns",
-    ),
-    (
-        f"{SI_HEADER}\n0,0,0,0,0,0,9.8,20,0,-40\n0.1,0,nan,0,0,0,9.8,20,0,-40\n",
-        r"line 3: column 'gyr_y_rad_s' is NaN",
-    ),
-    (
-        f"{SI_HEADER}\n0,0,0,0,0,0,9.8,20,0,-40\n0.2,0,0,0,0,0,9.8,20,0,-40\n"
-        "0.1,0,0,0,0,0,9.8,20,0,-40\n",
-        r"not strictly increasing at line 4",
     ),
     (
         "gyr_x_rad_s,gyr_y_rad_s,gyr_z_rad_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2\n0,0,0,0,0,9.8\n",
         r"missing column t_s \(or a '# rate_hz: R' comment line\)",
     ),
     (f"{SI_HEADER}\n", r"no data rows"),
+    (f"{SI_HEADER}\n0,0,0,0,0,x,9.8,20,0,-40\n", r"no data rows.*line 2: column 'acc_y_m_s2'"),
     ("# only comments\n", r"no header row"),
 ]
 

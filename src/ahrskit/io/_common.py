@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,8 @@ def _plain(value: Any) -> Any:
         return value.item()
     if isinstance(value, Path):
         return str(value)
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
     raise TypeError(f"cannot store {type(value).__name__} in a recording's metadata")
 
 
@@ -54,3 +58,20 @@ def check_increasing(path: str | Path, t_s: np.ndarray, first_line: int | None =
                 f"time is not strictly increasing at {where}: t_s = {t_s[k]!r} "
                 f"follows {t_s[k - 1]!r}",
             )
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    """How :func:`ahrskit.io.load` reads a file.
+
+    Attributes
+    ----------
+    columns : mapping or None
+        ahrskit column name (which carries its unit: ``acc_x_g``, ``mag_x_mg``, ``t_ms``) →
+        the file's column header, for columns the reader does not recognise by itself.
+    strict : bool
+        Any skipped row (broken, text, time out of order) is an error naming the first.
+    """
+
+    columns: Mapping[str, str] | None = None
+    strict: bool = False

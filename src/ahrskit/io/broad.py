@@ -21,6 +21,7 @@ import numpy as np
 
 from ahrskit.io._common import check_finite_rows, fail
 from ahrskit.io.recording import Recording
+from ahrskit.io.report import LoadReport
 
 __all__ = [
     "BROAD_FIELDS",
@@ -53,6 +54,8 @@ def recording_from_fields(path: Path, fields: Mapping[str, Any], rate_hz: Any) -
                 path, f"missing field {name!r} (a BROAD trial has {', '.join(BROAD_FIELDS)})"
             )
         arr = np.asarray(fields[name])
+        if arr.dtype.kind not in "biuf":
+            raise fail(path, f"field {name!r} holds {arr.dtype} values, not numbers")
         if tail == () and arr.ndim == 2 and arr.shape[1] == 1:
             arr = arr[:, 0]
         if arr.ndim != 1 + len(tail) or arr.shape[1:] != tail:
@@ -73,6 +76,9 @@ def recording_from_fields(path: Path, fields: Mapping[str, Any], rate_hz: Any) -
         if not np.all(np.isin(movement, (0, 1))):
             raise fail(path, "field 'movement' must hold only 0/1 or booleans")
         movement = movement.astype(bool)
+    report = LoadReport(str(path), "broad", samples=lengths["imu_gyr"],
+                        read={k: k for k in BROAD_FIELDS if k != "opt_pos"})
+    report.count_magnetometer(arrays["imu_mag"], None)
     return Recording(
         gyr=arrays["imu_gyr"],
         acc=arrays["imu_acc"],
@@ -85,6 +91,7 @@ def recording_from_fields(path: Path, fields: Mapping[str, Any], rate_hz: Any) -
             "source": str(path),
             "format": "broad",
             "opt_pos": np.asarray(arrays["opt_pos"], dtype=np.float64),
+            "load_report": report,
         },
     )
 
@@ -94,15 +101,9 @@ def read_broad_hdf5(path: str | Path, h5: Any) -> Recording:
     path = Path(path)
     if "sampling_rate" not in h5.attrs:
         raise fail(path, "missing attribute 'sampling_rate' (Hz)")
-    fields = {}
-    for name in BROAD_FIELDS:
-        if name in h5:
-            try:
-                fields[name] = h5[name][()]
-            except OSError as exc:
-                raise fail(
-                    path, f"field {name!r} cannot be read (truncated file?): {exc}"
-                ) from None
+    from ahrskit.io.hdf5_format import read_dataset
+
+    fields = {name: read_dataset(path, h5, name) for name in BROAD_FIELDS if name in h5}
     return recording_from_fields(path, fields, h5.attrs["sampling_rate"])
 
 
@@ -113,8 +114,8 @@ def read_broad_mat(path: str | Path) -> Recording:
     path = Path(path)
     try:
         mat = scipy.io.loadmat(path)
-    except (OSError, ValueError, TypeError) as exc:
-        raise fail(path, f"not a readable MATLAB file: {exc}") from None
+    except Exception as exc:  # scipy raises many kinds for a damaged or empty file
+        raise fail(path, f"not a readable MATLAB file ({type(exc).__name__}: {exc})") from None
     if "sampling_rate" not in mat:
         raise fail(path, "missing field 'sampling_rate' (Hz)")
     return recording_from_fields(path, mat, mat["sampling_rate"])

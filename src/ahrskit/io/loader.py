@@ -1,84 +1,86 @@
-"""One entry point for every recording format: :func:`load` dispatches on the suffix."""
+"""One entry point for every recording format: :func:`load` looks the format up by suffix."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
-from ahrskit.io._common import RECORDING_FORMAT, fail
+from ahrskit.io._common import LoadOptions, fail
 from ahrskit.io.recording import Recording
+from ahrskit.io.registry import folder_format, format_module, readable_suffixes
 
 __all__ = ["RECORDING_SUFFIXES", "TRIAL_SUFFIXES", "expand_paths", "load"]
 
 #: Suffixes :func:`load` reads.
-RECORDING_SUFFIXES = (".hdf5", ".h5", ".mat", ".csv")
-#: Suffixes collected from a folder by :func:`expand_paths` (BROAD trials).
-TRIAL_SUFFIXES = (".hdf5", ".mat")
+RECORDING_SUFFIXES = readable_suffixes()
+#: Suffixes collected from a folder by :func:`expand_paths` (free-form text suffixes left out).
+TRIAL_SUFFIXES = tuple(s for s in RECORDING_SUFFIXES if s not in (".txt", ".dat", ".tsv"))
 
 
-def load(path: str | Path) -> Recording:
-    """Read a recording into a :class:`Recording` (SI units, sensor frame).
+def load(
+    path: str | Path, *, columns: Mapping[str, str] | None = None, strict: bool = False
+) -> Recording:
+    """Read a recording into a :class:`Recording` (SI units, ahrskit's sensor frame).
 
-    ``.hdf5`` / ``.h5``: a BROAD trial or ahrskit's own recording (told apart by content);
-    ``.mat``: a BROAD trial; ``.csv``: ahrskit's CSV format (:mod:`ahrskit.io.csv_format`).
-    Any other suffix, a missing file or a malformed one raises ``ValueError`` naming the
-    file and what is wrong.
+    Parameters
+    ----------
+    path : str or Path
+        A file or a recording folder; the format comes from the suffix (``ahrskit formats``
+        and ``docs/formats.md`` list them): ``.h5``/``.hdf5`` (ahrskit, BROAD), ``.mat``
+        (BROAD), ``.csv``/``.tsv``/``.txt`` (any delimited text: ahrskit's CSV, x-io,
+        Arduino loggers, EuRoC, phyphox), ``.zip`` or a folder (Sensor Logger, phyphox),
+        ``.ulg`` (PX4), ``.bag``/``.db3``/``.mcap`` or a bag folder (ROS), ``.bin``
+        (ArduPilot).
+    columns : mapping, optional
+        ahrskit column name → the file's header, for text columns not recognised by name
+        (the name carries the unit: ``{"acc_x_g": "AccX", ..., "t_ms": "Computer time"}``).
+    strict : bool
+        Make any skipped row (broken, text, time out of order) an error naming the first.
+
+    Returns
+    -------
+    Recording
+        With ``meta["load_report"]`` (:class:`~ahrskit.io.report.LoadReport`): what was
+        read, assumed, ignored and skipped.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and what is wrong, for any file that cannot be read.
     """
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in RECORDING_SUFFIXES:
-        raise fail(path, f"unknown suffix {suffix!r}; readable: {', '.join(RECORDING_SUFFIXES)}")
-    if not path.is_file():
+    module = format_module(path, "recording_reader")
+    if not path.exists():
         raise fail(path, "no such file")
-    if suffix == ".mat":
-        from ahrskit.io.broad import read_broad_mat
-
-        return read_broad_mat(path)
-    if suffix == ".csv":
-        from ahrskit.io.csv_format import read_csv_recording
-
-        return read_csv_recording(path)
-    return _load_hdf5(path)
-
-
-def _load_hdf5(path: Path) -> Recording:
-    import h5py
-
-    from ahrskit.io.broad import read_broad_hdf5
-    from ahrskit.io.native import read_hdf5_recording
-
+    options = LoadOptions(columns=dict(columns) if columns else None, strict=strict)
     try:
-        h5 = h5py.File(path, "r")
-    except OSError:
-        # a recording still being written, or whose writer was killed, is marked "open for
-        # write"; a single-writer/multiple-reader open reads every sample flushed so far
-        try:
-            h5 = h5py.File(path, "r", swmr=True)
-        except OSError as exc:
-            raise fail(path, f"not a readable HDF5 file (truncated?): {exc}") from None
-    with h5:
-        fmt = h5.attrs.get("format")
-        if isinstance(fmt, bytes):
-            fmt = fmt.decode()
-        if fmt == RECORDING_FORMAT:
-            return read_hdf5_recording(path, h5)
-        if "imu_gyr" in h5:
-            return read_broad_hdf5(path, h5)
-        raise fail(
-            path,
-            "neither an ahrskit recording (attribute format) nor a BROAD trial (imu_gyr); "
-            f"fields: {sorted(h5.keys())}",
-        )
+        return module.read(path, options)
+    except ValueError as exc:
+        if str(path) in str(exc):
+            raise
+        raise fail(path, str(exc)) from None
+    except (OSError, KeyError, IndexError, TypeError, UnicodeError, EOFError) as exc:
+        raise fail(path, f"cannot be read ({type(exc).__name__}: {exc})") from None
 
 
 def expand_paths(paths: list[str | Path], suffixes: tuple[str, ...] = TRIAL_SUFFIXES) -> list[Path]:
-    """Files as given, folders replaced by their files with ``suffixes`` (sorted by name).
+    """Files as given, folders replaced by the recordings they hold (sorted by name).
 
-    Raises ``ValueError`` for a path that does not exist or a folder without such files.
+    A folder that is itself one recording (a phone export, a ROS 2 bag) stays as it is;
+    otherwise its files with ``suffixes`` and its sub-folders that are recordings are
+    collected. Raises ``ValueError`` for a path that does not exist or a folder without any.
     """
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            found = sorted(f for f in p.iterdir() if f.suffix.lower() in suffixes and f.is_file())
+            if folder_format(p) is not None:
+                out.append(p)
+                continue
+            found = sorted(
+                f for f in p.iterdir()
+                if (f.is_file() and f.suffix.lower() in suffixes)
+                or (f.is_dir() and folder_format(f) is not None)
+            )
             if not found:
                 raise fail(p, f"folder holds no {'/'.join(suffixes)} files")
             out.extend(found)

@@ -34,7 +34,11 @@ class Recording:
     name : str
         Trial name (the file stem for files).
     meta : dict
-        Anything else: device, ranges, source file, firmware hello frame, counters.
+        Anything else: device, ranges, source file, firmware hello frame, counters, and
+        ``meta["load_report"]`` (:class:`ahrskit.io.report.LoadReport`) for a loaded file.
+    mag_valid : ndarray (N,) bool or None
+        False where the magnetometer sample holds no measurement (e.g. the device's
+        ``MAG_OVERFLOW`` status bit); None when unknown.
     """
 
     gyr: NDArray[np.float64]
@@ -46,6 +50,7 @@ class Recording:
     movement: NDArray[np.bool_] | None = None
     name: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    mag_valid: NDArray[np.bool_] | None = None
 
     def __post_init__(self) -> None:
         self.gyr = as_samples(self.gyr, "gyr")
@@ -68,6 +73,11 @@ class Recording:
             if self.movement.shape != (n,):
                 raise ValueError(f"movement must have shape ({n},); got {self.movement.shape}")
 
+        if self.mag_valid is not None:
+            self.mag_valid = np.asarray(self.mag_valid).astype(bool).reshape(-1)
+            if self.mag_valid.shape != (n,):
+                raise ValueError(f"mag_valid must have shape ({n},); got {self.mag_valid.shape}")
+
     def __len__(self) -> int:
         return int(self.gyr.shape[0])
 
@@ -84,3 +94,10 @@ class Recording:
         if self.t_s is not None:
             return {"t_s": self.t_s}
         return {"rate_hz": self.rate_hz}
+
+
+def mag_valid_from_status(status: NDArray[np.integer]) -> NDArray[np.bool_]:
+    """Magnetometer samples that hold a measurement: the device's ``MAG_OVERFLOW`` bit clear."""
+    from ahrskit.devices.protocol import STATUS_MAG_OVERFLOW
+
+    return (np.asarray(status, dtype=np.int64) & STATUS_MAG_OVERFLOW) == 0

@@ -1,16 +1,9 @@
-"""Streaming recording writer: samples appended as they arrive, readable after a crash.
+"""Streaming recording writers (base class), :func:`open_writer` and :func:`save`.
 
-:func:`open_writer` picks the format from the suffix:
-
-* ``.h5`` / ``.hdf5`` — ahrskit's HDF5 recording: resizable chunked datasets ``t_s`` (N,) s,
-  ``gyr`` (N, 3) rad/s, ``acc`` (N, 3) m/s², optional ``mag`` (N, 3) µT, ``seq`` (N,) int64,
-  ``status`` (N,) int64; root attributes ``format = "ahrskit-recording"``,
-  ``format_version``, ``rate_hz`` (when known), ``device`` and ``meta`` (JSON text).
-  The file is written in HDF5's single-writer/multiple-reader (SWMR) mode and flushed after
-  every :meth:`RecordingWriter.append`, so a killed writer leaves a file that
-  :func:`ahrskit.io.load` reads with every sample appended before the kill.
-* ``.csv`` — the CSV recording format of :mod:`ahrskit.io.csv_format` (SI columns, comment
-  header), line-buffered and flushed after every append.
+:func:`open_writer` picks the format from the suffix in :mod:`ahrskit.io.registry`:
+``.h5``/``.hdf5`` (:mod:`ahrskit.io.hdf5_format`, SWMR, flushed after every append, readable
+after a kill) or ``.csv`` (:mod:`ahrskit.io.csv_format`, line-buffered). An existing file is
+never replaced unless ``overwrite=True``.
 """
 
 from __future__ import annotations
@@ -21,13 +14,37 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ahrskit.io._common import RECORDING_FORMAT, RECORDING_FORMAT_VERSION, to_json
+from ahrskit.io._common import fail
 
-__all__ = ["RecordingWriter", "open_writer"]
+__all__ = ["RecordingWriter", "check_output_path", "open_writer", "save"]
 
-HDF5_SUFFIXES = (".h5", ".hdf5")
-#: Rows per HDF5 chunk (1024 samples ≈ 10 s at 100 Hz; a chunk of (1024, 3) float64 is 24 kB).
-CHUNK_ROWS = 1024
+#: Per-sample fields a writer stores, in file order, with their trailing shape.
+FIELDS: dict[str, tuple[int, ...]] = {
+    "t_s": (),
+    "gyr": (3,),
+    "acc": (3,),
+    "mag": (3,),
+    "quat_ref": (4,),
+    "movement": (),
+    "mag_valid": (),
+    "seq": (),
+    "status": (),
+}
+FLOAT_FIELDS = ("t_s", "gyr", "acc", "mag", "quat_ref")
+BOOL_FIELDS = ("movement", "mag_valid")
+INT_FIELDS = ("seq", "status")
+#: Fields that may hold NaN (the reference where it was lost).
+NAN_FIELDS = ("quat_ref",)
+
+
+def check_output_path(path: str | Path, overwrite: bool) -> Path:
+    """The output path, checked before any work: its folder exists, no file is replaced."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise fail(path, "exists; refusing to overwrite it (pass --force, or overwrite=True)")
+    if not path.parent.is_dir():
+        raise fail(path, f"folder {str(path.parent)!r} does not exist; create it first")
+    return path
 
 
 def open_writer(
@@ -36,13 +53,14 @@ def open_writer(
     device: dict[str, Any] | None,
     rate_hz: float | None,
     meta: dict[str, Any] | None = None,
+    overwrite: bool = False,
 ) -> RecordingWriter:
     """Open a recording for streaming appends (format from the suffix: .h5/.hdf5 or .csv).
 
     Parameters
     ----------
     path : str or Path
-        Output file; overwritten if it exists.
+        Output file.
     device : dict or None
         Device description (``DeviceConfig.to_dict()``, or the ``DeviceConfig`` itself:
         chip name and ranges); read back as ``Recording.meta["device"]``.
@@ -50,27 +68,49 @@ def open_writer(
         Nominal sample rate in Hz (None if only timestamps are meaningful).
     meta : dict, optional
         Any other JSON-serialisable metadata (firmware hello frame, host, ...).
+    overwrite : bool
+        Replace an existing file (default: refuse, naming ``--force``).
     """
-    path = Path(path)
-    suffix = path.suffix.lower()
+    from ahrskit.io.registry import format_module
+
+    module = format_module(path, "recording_writer")
+    path = check_output_path(path, overwrite)
     if device is not None and hasattr(device, "to_dict"):
         device = device.to_dict()  # an ahrskit.sensors.DeviceConfig
     if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"rate_hz must be positive and finite (Hz); got {rate_hz!r}")
-    if suffix in HDF5_SUFFIXES:
-        return _Hdf5Writer(path, device, rate_hz, meta or {})
-    if suffix == ".csv":
-        from ahrskit.io.csv_format import CsvRecordingWriter
+    return module.RecordingFileWriter(path, device, rate_hz, meta or {})
 
-        return CsvRecordingWriter(path, device, rate_hz, meta or {})
-    raise ValueError(f"{path}: unknown recording suffix {suffix!r}; use .h5, .hdf5 or .csv")
+
+def save(path: str | Path, recording: Any, *, overwrite: bool = False) -> Path:
+    """Write a :class:`~ahrskit.io.Recording` so that :func:`ahrskit.io.load` reads it back.
+
+    Everything is kept: ``t_s`` (``k / rate_hz`` when absent), ``gyr``, ``acc``, ``mag``,
+    ``quat_ref``, ``movement``, ``mag_valid``, ``rate_hz``, ``meta["device"]``, integer
+    ``meta["seq"]``/``meta["status"]`` and the JSON-serialisable rest of ``meta`` (not the
+    source's load report). Format from the suffix (``.h5``, ``.hdf5``, ``.csv``).
+    """
+    meta = dict(recording.meta)
+    device = meta.pop("device", None)
+    seq, status = meta.pop("seq", None), meta.pop("status", None)
+    for key in ("load_report", "source", "format", "units"):
+        meta.pop(key, None)
+    meta = {k: v for k, v in meta.items() if not isinstance(v, np.ndarray) or v.ndim == 0}
+    with open_writer(path, device=device, rate_hz=recording.rate_hz, meta=meta,
+                     overwrite=overwrite) as writer:
+        writer.append(
+            recording.time_s, recording.gyr, recording.acc, recording.mag, seq=seq,
+            status=status, quat_ref=recording.quat_ref, movement=recording.movement,
+            mag_valid=getattr(recording, "mag_valid", None),
+        )
+    return Path(path)
 
 
 class RecordingWriter:
     """Base of the streaming writers: validation of appended blocks, context manager.
 
     Subclasses implement ``_write(fields)`` (a dict of validated arrays) and ``_close()``.
-    The set of fields (with or without ``mag``, ``seq``, ``status``) is fixed by the first
+    The set of fields (with or without ``mag``, ``seq``, ...) is fixed by the first
     :meth:`append`.
     """
 
@@ -89,6 +129,10 @@ class RecordingWriter:
         mag: ArrayLike | None = None,
         seq: ArrayLike | None = None,
         status: ArrayLike | None = None,
+        *,
+        quat_ref: ArrayLike | None = None,
+        movement: ArrayLike | None = None,
+        mag_valid: ArrayLike | None = None,
     ) -> None:
         """Append ``n`` samples and flush them to disk.
 
@@ -100,14 +144,18 @@ class RecordingWriter:
             Angular rate in rad/s, specific force in m/s² (sensor frame).
         mag : array (n, 3), optional
             Magnetic field in µT, accel/gyro frame.
-        seq : array (n,) of int, optional
-            Frame sequence numbers (to detect drops later).
-        status : array (n,) of int, optional
-            Per-sample status flags of the device.
+        seq, status : array (n,) of int, optional
+            Frame sequence numbers, per-sample status flags of the device.
+        quat_ref : array (n, 4), optional
+            Reference orientation ``[w, x, y, z]`` sensor-to-ENU (NaN where unknown).
+        movement, mag_valid : array (n,) of bool, optional
+            Evaluation mask; magnetometer samples that hold a measurement.
         """
         if self.closed:
             raise ValueError(f"{self.path}: append() on a closed writer")
-        fields = self._validate(t_s, gyr, acc, mag, seq, status)
+        given = dict(t_s=t_s, gyr=gyr, acc=acc, mag=mag, quat_ref=quat_ref, movement=movement,
+                     mag_valid=mag_valid, seq=seq, status=status)
+        fields = self._validate({k: v for k, v in given.items() if v is not None})
         names = tuple(fields)
         if self._fields is None:
             self._fields = names
@@ -119,31 +167,31 @@ class RecordingWriter:
         self.n_samples += int(fields["t_s"].shape[0])
         self._last_t = float(fields["t_s"][-1])
 
-    def _validate(self, t_s, gyr, acc, mag, seq, status) -> dict[str, NDArray[Any]]:
-        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+    def _validate(self, given: dict[str, Any]) -> dict[str, NDArray[Any]]:
+        t = np.atleast_1d(np.asarray(given["t_s"], dtype=np.float64))
         n = t.shape[0]
         if t.ndim != 1 or n == 0:
             raise ValueError(f"t_s must have shape (n,) with n >= 1; got {t.shape}")
-        fields: dict[str, NDArray[Any]] = {"t_s": t}
-        for name, value in (("gyr", gyr), ("acc", acc), ("mag", mag)):
-            if value is None:
+        fields: dict[str, NDArray[Any]] = {}
+        for name, tail in FIELDS.items():
+            if name not in given:
                 continue
-            arr = np.asarray(value, dtype=np.float64).reshape(-1, 3) if np.size(value) else None
-            if arr is None or arr.shape != (n, 3):
-                raise ValueError(f"{name} must have shape ({n}, 3); got {np.shape(value)}")
-            fields[name] = arr
-        for name, value in (("seq", seq), ("status", status)):
-            if value is None:
-                continue
-            arr = np.atleast_1d(np.asarray(value))
-            if arr.shape != (n,) or not np.issubdtype(arr.dtype, np.integer):
-                raise ValueError(
-                    f"{name} must be integers of shape ({n},); got {arr.dtype}{arr.shape}"
-                )
-            fields[name] = arr.astype(np.int64)
-        for name in ("t_s", "gyr", "acc", "mag"):
-            if name in fields and not np.all(np.isfinite(fields[name])):
+            arr = np.asarray(given[name])
+            if name in FLOAT_FIELDS:
+                arr = arr.astype(np.float64).reshape(-1, *tail) if arr.size else arr
+            arr = np.atleast_1d(arr)
+            if arr.shape != (n, *tail):
+                got = np.shape(given[name])
+                raise ValueError(f"{name} must have shape {(n, *tail)}; got {got}")
+            if name in INT_FIELDS:
+                if not np.issubdtype(arr.dtype, np.integer):
+                    raise ValueError(f"{name} must be integers of shape ({n},); got {arr.dtype}")
+                arr = arr.astype(np.int64)
+            elif name in BOOL_FIELDS:
+                arr = arr.astype(bool)
+            elif name not in NAN_FIELDS and not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} contains NaN or inf; the recording stores finite samples")
+            fields[name] = arr
         dt = np.diff(np.concatenate([[self._last_t], t]))
         if np.any(~(dt > 0)):
             k = int(np.argmax(~(dt > 0)))
@@ -173,66 +221,3 @@ class RecordingWriter:
 
     def _close(self) -> None:  # pragma: no cover
         raise NotImplementedError
-
-
-#: Unit attribute of each dataset of the HDF5 recording.
-HDF5_UNITS = {
-    "t_s": "s",
-    "gyr": "rad/s",
-    "acc": "m/s^2",
-    "mag": "uT",
-    "seq": "1",
-    "status": "1",
-}
-
-
-class _Hdf5Writer(RecordingWriter):
-    """ahrskit's HDF5 recording, SWMR mode, flushed on every append."""
-
-    def __init__(self, path: Path, device: dict | None, rate_hz: float | None, meta: dict) -> None:
-        import h5py
-
-        super().__init__(path)
-        self._file = h5py.File(path, "w", libver="latest")
-        attrs = self._file.attrs
-        attrs["format"] = RECORDING_FORMAT
-        attrs["format_version"] = RECORDING_FORMAT_VERSION
-        if rate_hz is not None:
-            attrs["rate_hz"] = float(rate_hz)
-        attrs["device"] = to_json(device)
-        attrs["meta"] = to_json(meta)
-        self._datasets: dict[str, Any] = {}
-
-    def _create(self, fields: dict[str, NDArray[Any]]) -> None:
-        for name, arr in fields.items():
-            shape = (0, *arr.shape[1:])
-            ds = self._file.create_dataset(
-                name,
-                shape=shape,
-                maxshape=(None, *arr.shape[1:]),
-                chunks=(CHUNK_ROWS, *arr.shape[1:]),
-                dtype=arr.dtype,
-            )
-            ds.attrs["unit"] = HDF5_UNITS[name]
-            self._datasets[name] = ds
-        self._file.swmr_mode = True
-
-    def _write(self, fields: dict[str, NDArray[Any]]) -> None:
-        if not self._datasets:
-            self._create(fields)
-        start = self.n_samples
-        stop = start + fields["t_s"].shape[0]
-        # time last: a reader seeing t_s grown sees every other field grown too
-        for name in sorted(fields, key=lambda k: k == "t_s"):
-            ds = self._datasets[name]
-            ds.resize(stop, axis=0)
-            ds[start:stop] = fields[name]
-        self._file.flush()
-
-    def flush(self) -> None:
-        """Flush the HDF5 file."""
-        if not self.closed:
-            self._file.flush()
-
-    def _close(self) -> None:
-        self._file.close()
