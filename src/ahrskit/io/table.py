@@ -143,6 +143,8 @@ def increasing_run(t: NDArray[np.float64]) -> NDArray[np.bool_]:
     parent = np.full(t.shape[0], -1, dtype=np.int64)
     for i, value in enumerate(t.tolist()):
         k = bisect.bisect_left(tails, value)
+        if k < len(tails) and tails[k] == value:
+            continue  # a repeat: the earlier sample of that time is kept
         if k == len(tails):
             tails.append(value)
             tail_index.append(i)
