@@ -22,9 +22,9 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ahrskit.io._common import LoadOptions, fail
+from ahrskit.io._merge import interp_vectors, overlap
 from ahrskit.io.recording import Recording
 from ahrskit.io.report import LoadReport, SkippedRow
 from ahrskit.io.table import SensorTable, load_text_table, parse_table
@@ -93,10 +93,6 @@ def _sensor(path: Path, name: str, source: bytes | Path, sensor: str, options: L
     return parsed
 
 
-def _interp(t: NDArray, t_src: NDArray, v: NDArray) -> NDArray[np.float64]:
-    return np.column_stack([np.interp(t, t_src, v[:, k]) for k in range(v.shape[1])])
-
-
 def _accelerometer(path: Path, tables: dict[str, SensorTable], report: LoadReport):
     """Time and samples of the accelerometer with gravity."""
     if "acc_total" in tables:
@@ -108,7 +104,7 @@ def _accelerometer(path: Path, tables: dict[str, SensorTable], report: LoadRepor
         g = tables["gravity"]
         report.assumed.append("accelerometer = Accelerometer + Gravity (gravity removed by "
                               "the phone, added back)")
-        return t, a + _interp(t, g.data["time"], g.data["acc"])
+        return t, a + interp_vectors(t, g.data["time"], g.data["acc"])
     median = float(np.median(np.linalg.norm(a, axis=1)))
     if median < NO_GRAVITY_M_S2:
         raise fail(path, f"the accelerometer has had gravity removed (median norm {median:.2f} "
@@ -136,24 +132,21 @@ def read(path: Path, options: LoadOptions) -> Recording:
     spans = [(t_acc[0], t_acc[-1])]
     if "mag" in tables:
         spans.append((tables["mag"].data["time"][0], tables["mag"].data["time"][-1]))
-    inside = (t_gyr >= max(s[0] for s in spans)) & (t_gyr <= min(s[1] for s in spans))
-    if not inside.any():
-        raise fail(path, "the gyroscope's samples do not overlap the other sensors' in time")
+    names = "accelerometer and magnetometer" if "mag" in tables else "accelerometer"
+    inside = overlap(path, t_gyr, spans, report, names)
     t = t_gyr[inside]
-    report.assumed.append(f"accelerometer{' and magnetometer' if 'mag' in tables else ''} "
-                          f"interpolated linearly onto the gyroscope's {t.size} timestamps"
-                          + (f"; {int((~inside).sum())} gyro samples outside their time span "
-                             "left out" if (~inside).any() else ""))
     report.assumed.append("axes turned from the phone's (x right, y top, z out of the screen) "
                           "to ahrskit's x = top, y = left, z = out of the screen")
     mag = None
     if "mag" in tables:
-        mag = _interp(t, tables["mag"].data["time"], tables["mag"].data["mag"]) @ PHONE_TO_AHRSKIT.T
+        mag_phone = interp_vectors(t, tables["mag"].data["time"], tables["mag"].data["mag"])
+        mag = mag_phone @ PHONE_TO_AHRSKIT.T
     report.ignored = [f for f in _other_files(path) if f not in {n for n, _ in members.values()}]
     report.samples = int(t.size)
     report.count_magnetometer(mag, None)
     return Recording(
-        gyr=gyr[inside] @ PHONE_TO_AHRSKIT.T, acc=_interp(t, t_acc, acc) @ PHONE_TO_AHRSKIT.T,
+        gyr=gyr[inside] @ PHONE_TO_AHRSKIT.T,
+        acc=interp_vectors(t, t_acc, acc) @ PHONE_TO_AHRSKIT.T,
         mag=mag, t_s=t, name=path.stem,
         meta={"source": str(path), "format": "phone", "device": None, "load_report": report},
     )

@@ -184,7 +184,7 @@ def _check_strict(path: Path, options: LoadOptions, skipped: list[SkippedRow]) -
 
 def _describe(cols: list[Column], unit: str | None) -> str:
     names = "/".join(c.header for c in cols)
-    return f"{names} [{unit}]" if unit else names
+    return f"{names} [{unit}]" if unit and unit not in cols[0].header else names
 
 
 def parse_table(
