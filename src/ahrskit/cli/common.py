@@ -55,3 +55,43 @@ def add_method_arguments(parser: argparse.ArgumentParser, *, many: bool) -> None
         metavar="M.name=value",
         help="override one parameter of method M (repeatable)",
     )
+
+
+def add_input_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--map NAME=COLUMN`` (repeatable) and ``--strict``: how input files are read."""
+    g = parser.add_argument_group("input files (see docs/formats.md)")
+    g.add_argument(
+        "--map",
+        action="append",
+        default=[],
+        metavar="NAME=COLUMN",
+        help="read the file's column COLUMN as ahrskit's column NAME, which names its unit "
+        "(e.g. --map acc_x_g=AccX --map t_ms='Computer time'); repeatable",
+    )
+    g.add_argument(
+        "--strict",
+        action="store_true",
+        help="fail on the first broken row (default: skip and report broken rows)",
+    )
+
+
+def parse_column_map(items: list[str]) -> dict[str, str]:
+    """``["acc_x_g=AccX", ...]`` → ``{"acc_x_g": "AccX", ...}``; raise on a malformed item."""
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, column = item.partition("=")
+        if not sep or not name.strip() or not column.strip():
+            raise ValueError(f"--map {item!r}: expected NAME=COLUMN, e.g. --map acc_x_g=AccX")
+        out[name.strip()] = column.strip()
+    return out
+
+
+def load_from_args(args: argparse.Namespace, path):
+    """:func:`ahrskit.io.load` of ``path`` with the ``--map``/``--strict`` options of ``args``.
+
+    Commands without those options (``getattr`` defaults) load as ``ahrskit.io.load(path)``.
+    """
+    from ahrskit.io import load
+
+    columns = parse_column_map(getattr(args, "map", None) or [])
+    return load(path, columns=columns or None, strict=bool(getattr(args, "strict", False)))
