@@ -73,15 +73,15 @@ def test_sensor_logger_folder_merged_onto_gyro_times():
     _check_physics(rec)
 
 
-def test_ros2_bag_folder_and_its_db3():
+@pytest.mark.parametrize("name", ["ros2_bag", "ros2_mcap", "ros1.bag", "ros2_bag/ros2_bag.db3"])
+def test_ros_bags(name):
     pytest.importorskip("rosbags")
-    rec = io.load(FIELD / "ros2_bag")
-    assert len(rec) == 200 and rec.meta["load_report"].format == "rosbag"
+    rec = io.load(FIELD / name)
+    assert len(rec) == 100 and rec.meta["load_report"].format == "rosbag"
     truth = _truth_at(rec)
     assert np.allclose(rec.gyr, truth["gyr"]) and np.allclose(rec.mag, truth["mag"])  # T → µT
     _check_physics(rec)
     _check_reference(rec)
-    assert len(io.load(FIELD / "ros2_bag" / "ros2_bag.db3")) == 200
 
 
 def test_px4_ulog_frd_ned_to_flu_enu():

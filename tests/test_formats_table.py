@@ -44,7 +44,8 @@ def test_xio_headers_with_units(tmp_path, rng):
     assert np.allclose(rec.t_s, t)
     assert np.median(np.linalg.norm(rec.acc, axis=1)) == pytest.approx(9.8, abs=0.05)
     report = rec.meta["load_report"]
-    assert report.read["gyr"].endswith("[deg/s]") and report.samples == N
+    assert report.read["gyr"] == "Gyroscope X (deg/s)/Gyroscope Y (deg/s)/Gyroscope Z (deg/s)"
+    assert report.samples == N
     assert report.skipped == [] and report.assumed == []
 
 

@@ -9,8 +9,8 @@ format's own frame and units, laid out as the real tools lay them out:
 * ``field/phyphox.zip`` — phyphox CSV export, one file per sensor, phone axes;
 * ``field/sensorlogger/`` — Sensor Logger: ``time`` (ns since epoch), ``z, y, x``, phone axes,
   the magnetometer at 50 Hz and the accelerometer 3 ms after the gyro;
-* ``field/ros2_bag/`` — a ROS 2 bag (rosbags): sensor_msgs/Imu with orientation,
-  sensor_msgs/MagneticField in tesla (FLU/ENU);
+* ``field/ros2_bag/`` (sqlite3), ``field/ros2_mcap/`` (MCAP), ``field/ros1.bag`` — ROS bags
+  (rosbags): sensor_msgs/Imu with orientation, sensor_msgs/MagneticField in tesla (FLU/ENU);
 * ``field/px4.ulg`` — a minimal ULog written from the documented file format:
   sensor_combined, vehicle_magnetometer (gauss), vehicle_attitude (FRD/NED);
 * ``field/ardupilot.bin`` — a minimal DataFlash log from the documented FMT layout: IMU,
@@ -33,6 +33,7 @@ from ahrskit.io.phone import PHONE_TO_AHRSKIT
 
 OUT = Path(__file__).resolve().parent / "field"
 N, RATE = 200, 100.0
+N_ROS = 100  # samples in the ROS bags
 FIELD_ENU_UT = np.array([0.0, 20.0, -44.0])
 GRAVITY = 9.80665
 EPOCH_NS = 1_700_000_000_000_000_000
@@ -107,36 +108,55 @@ def sensorlogger(t, q, gyr, acc, mag) -> None:
         + "\n".join(f"{EPOCH_NS + int(s * 1e9)},{s},0,0,0,1,0,0,0" for s in t[:5]) + "\n")
 
 
-def ros2_bag(t, q, gyr, acc, mag) -> None:
-    from rosbags.rosbag2 import Writer
+def _ros_messages(store, t, q, gyr, acc, mag, ros1: bool):
+    """(topic, msgtype, ns, message) of sensor_msgs/Imu and MagneticField, FLU/ENU."""
+    T = store.types
+    imu_t, mag_t = "sensor_msgs/msg/Imu", "sensor_msgs/msg/MagneticField"
+    v3, cov = T["geometry_msgs/msg/Vector3"], np.zeros(9)
+    for i in range(len(t)):
+        ns = EPOCH_NS + round(t[i] * 1e9)
+        stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+        extra = {"seq": i} if ros1 else {}
+        header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="imu_link", **extra)
+        orientation = T["geometry_msgs/msg/Quaternion"](x=q[i, 1], y=q[i, 2], z=q[i, 3],
+                                                       w=q[i, 0])
+        imu = T[imu_t](
+            header=header, orientation=orientation, orientation_covariance=cov,
+            angular_velocity=v3(x=gyr[i, 0], y=gyr[i, 1], z=gyr[i, 2]),
+            angular_velocity_covariance=cov,
+            linear_acceleration=v3(x=acc[i, 0], y=acc[i, 1], z=acc[i, 2]),
+            linear_acceleration_covariance=cov)
+        yield "/imu/data", imu_t, ns, imu
+        field = T[mag_t](header=header, magnetic_field=v3(*(mag[i] * 1e-6)),
+                         magnetic_field_covariance=cov)
+        yield "/imu/mag", mag_t, ns, field
+
+
+def ros2_bag(t, q, gyr, acc, mag, name: str, storage: str) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
-    T = store.types
-    imu_t, mag_t = "sensor_msgs/msg/Imu", "sensor_msgs/msg/MagneticField"
-    with Writer(OUT / "ros2_bag", version=9) as writer:
-        c_imu = writer.add_connection("/imu/data", imu_t, typestore=store)
-        c_mag = writer.add_connection("/imu/mag", mag_t, typestore=store)
-        cov = np.zeros(9)
-        for i in range(N):
-            ns = EPOCH_NS + round(t[i] * 1e9)
-            header = T["std_msgs/msg/Header"](
-                stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
-                frame_id="imu_link")
-            v3 = T["geometry_msgs/msg/Vector3"]
-            msg = T[imu_t](
-                header=header,
-                orientation=T["geometry_msgs/msg/Quaternion"](x=q[i, 1], y=q[i, 2], z=q[i, 3],
-                                                               w=q[i, 0]),
-                orientation_covariance=cov, angular_velocity=v3(x=gyr[i, 0], y=gyr[i, 1],
-                                                                z=gyr[i, 2]),
-                angular_velocity_covariance=cov,
-                linear_acceleration=v3(x=acc[i, 0], y=acc[i, 1], z=acc[i, 2]),
-                linear_acceleration_covariance=cov)
-            writer.write(c_imu, ns, store.serialize_cdr(msg, imu_t))
-            m = T[mag_t](header=header, magnetic_field=v3(*(mag[i] * 1e-6)),
-                         magnetic_field_covariance=cov)
-            writer.write(c_mag, ns, store.serialize_cdr(m, mag_t))
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(OUT / name, version=9, storage_plugin=plugin) as writer:
+        conns: dict[str, object] = {}
+        for topic, msgtype, ns, msg in _ros_messages(store, t, q, gyr, acc, mag, ros1=False):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], ns, store.serialize_cdr(msg, msgtype))
+
+
+def ros1_bag(t, q, gyr, acc, mag) -> None:
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    with Writer(OUT / "ros1.bag") as writer:
+        conns: dict[str, object] = {}
+        for topic, msgtype, ns, msg in _ros_messages(store, t, q, gyr, acc, mag, ros1=True):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], ns, store.serialize_ros1(msg, msgtype))
 
 
 def _ulog_msg(kind: str, payload: bytes) -> bytes:
@@ -207,7 +227,11 @@ def main() -> None:
     euroc(t, gyr, acc)
     phyphox(t, gyr, acc, mag)
     sensorlogger(t, q, gyr, acc, mag)
-    ros2_bag(t, q, gyr, acc, mag)
+    first = slice(0, N_ROS)  # a message costs ~300 bytes in a bag: keep them small
+    ros = (t[first], q[first], gyr[first], acc[first], mag[first])
+    ros2_bag(*ros, "ros2_bag", "sqlite3")
+    ros2_bag(*ros, "ros2_mcap", "mcap")
+    ros1_bag(*ros)
     px4_ulog(t, q, gyr, acc, mag)
     ardupilot_bin(t, q, gyr, acc, mag)
     total = sum(f.stat().st_size for f in OUT.rglob("*") if f.is_file())

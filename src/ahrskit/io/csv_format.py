@@ -193,10 +193,11 @@ def write_estimate(path: Path, table: Any) -> None:
 def read_estimate(path: Path) -> dict[str, Any]:
     """Header comments (``key -> text``) and columns (``name -> array``) of an estimate CSV."""
     from ahrskit.io.table import load_text_table
+    from ahrskit.io.text_table import cells_of
 
     table = load_text_table(path)
     try:
-        values = np.array([cells for _, cells in table.rows], dtype=np.float64)
+        values = np.array(cells_of(table), dtype=np.float64)
     except ValueError:
         raise fail(path, "not an ahrskit estimate file (non-numeric cells)") from None
     values = values.reshape(len(table.rows), len(table.header))

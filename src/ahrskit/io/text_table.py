@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from ahrskit.io._common import fail
 from ahrskit.io.report import SkippedRow
 
-__all__ = ["TextTable", "decode_text", "numeric_columns", "read_text_table"]
+__all__ = ["TextTable", "cells_of", "decode_text", "numeric_columns", "read_text_table"]
 
 _DELIMITERS = (",", ";", "\t")
 _NUMBER = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*$")
@@ -39,7 +39,7 @@ class TextTable:
 
     header: list[str]
     header_line: int
-    rows: list[tuple[int, list[str]]]  # (line number, cells)
+    rows: list[tuple[int, str]]  # (line number, text of a row of the header's width)
     meta: dict[str, Any] = field(default_factory=dict)
     delimiter: str | None = ","  # None: whitespace
     decimal_comma: bool = False
@@ -155,9 +155,19 @@ def read_text_table(path: Path, text: str) -> TextTable:
     return table
 
 
+def _count_fields(line: str, delimiter: str | None) -> int:
+    if delimiter is None:
+        return len(line.split())
+    if '"' in line or "'" in line:
+        return len(_split(line, delimiter))
+    return line.count(delimiter) + 1
+
+
 def _collect_rows(table: TextTable, lines: list[str], body_start: int) -> None:
+    """Data lines of the right width into ``table.rows``; the others into ``skipped``."""
     width = len(table.header)
-    trailing_empty = table.delimiter is not None and table.header[-1] == ""
+    delim = table.delimiter
+    trailing_ok = delim is not None and table.header[-1] != ""
     for number in range(body_start, len(lines) + 1):
         line = lines[number - 1].strip()
         if not line:
@@ -165,22 +175,23 @@ def _collect_rows(table: TextTable, lines: list[str], body_start: int) -> None:
         if line.startswith("#"):
             table.skipped.append(SkippedRow(number, "starts with '#' (a comment among the data)"))
             continue
-        cells = _split(line, table.delimiter)
-        if (
-            not trailing_empty
-            and len(cells) == width + 1
-            and table.delimiter is not None
-            and not cells[-1].strip()
-        ):
-            cells.pop()  # a delimiter at the end of the line
-        if len(cells) != width:
-            table.skipped.append(SkippedRow(number, _width_reason(len(cells), width)))
+        n = _count_fields(line, delim)
+        if trailing_ok and n == width + 1 and delim and line.endswith(delim):
+            line, n = line[: -len(delim)].rstrip(), n - 1  # a delimiter at the end of the line
+        if n != width:
+            table.skipped.append(SkippedRow(number, _width_reason(n, width)))
             continue
-        table.rows.append((number, cells))
-    if table.rows and table.delimiter in (";", "\t", None):
-        table.decimal_comma = any(_DECIMAL_COMMA.match(c) for c in table.rows[0][1])
+        table.rows.append((number, line))
+    if table.rows and delim in (";", "\t", None):
+        first = _split(table.rows[0][1], delim)
+        table.decimal_comma = any(_DECIMAL_COMMA.match(c) for c in first)
         if table.decimal_comma:
             table.notes.append("decimal comma (1,5 = 1.5)")
+
+
+def cells_of(table: TextTable) -> list[list[str]]:
+    """The cells of every kept row."""
+    return [_split(text, table.delimiter) for _, text in table.rows]
 
 
 def _width_reason(n: int, width: int) -> str:
@@ -200,15 +211,20 @@ def numeric_columns(
     False for that column; cells of unused columns are not looked at.
     """
     idx = list(indices)
-    cells = [[row[i] for i in idx] for _, row in table.rows]
-    if table.decimal_comma:
-        cells = [[c.replace(",", ".") for c in r] for r in cells]
     lines = np.array([n for n, _ in table.rows], dtype=np.int64)
-    try:
-        values = np.array(cells, dtype=np.float64).reshape(len(cells), len(idx))
-        ok = np.ones(len(cells), dtype=bool)
-    except ValueError:
-        values, ok = _convert_rows(cells, len(idx))
+    whole = _parse_all(table)
+    cells: list[list[str]] = []
+    if whole is not None:
+        values, ok = whole[:, idx], np.ones(len(table.rows), dtype=bool)
+    else:
+        cells = [[row[i] for i in idx] for row in cells_of(table)]
+        if table.decimal_comma:
+            cells = [[c.replace(",", ".") for c in r] for r in cells]
+        try:
+            values = np.array(cells, dtype=np.float64).reshape(len(cells), len(idx))
+            ok = np.ones(len(cells), dtype=bool)
+        except ValueError:
+            values, ok = _convert_rows(cells, len(idx))
     skipped: list[SkippedRow] = []
     for k in np.flatnonzero(~ok):
         bad = next(j for j, c in enumerate(cells[k]) if not _is_number(c))
@@ -222,6 +238,24 @@ def numeric_columns(
         skipped.append(SkippedRow(int(lines[k]), f"column {table.header[idx[bad]]!r} is NaN/inf"))
     ok &= finite.all(axis=1)
     return values[ok], lines[ok], skipped
+
+
+def _parse_all(table: TextTable) -> NDArray[np.float64] | None:
+    """Every cell of every row in one C-level parse (None when some cell is not a number)."""
+    if not table.rows or table.decimal_comma:
+        return None
+    sep = table.delimiter or " "
+    blob = sep.join(text for _, text in table.rows)
+    if '"' in blob or "'" in blob or (sep != " " and sep + sep in blob):
+        return None
+    try:
+        flat = np.fromstring(blob, sep=sep)
+    except ValueError:
+        return None
+    width = len(table.header)
+    if flat.size != len(table.rows) * width:
+        return None
+    return flat.reshape(len(table.rows), width)
 
 
 def _is_number(cell: str) -> bool:
