@@ -161,12 +161,10 @@ class RecordingFileWriter(RecordingWriter):
             self._fh.write(",".join(self._header(fields)) + "\n")
         n = fields["t_s"].shape[0]
         blocks = [fields[k].reshape(n, -1) for k in fields]
-        out = []
-        for i in range(n):
-            cells = [repr(float(v)) if b.dtype.kind == "f" else str(int(v))
-                     for b in blocks for v in b[i]]
-            out.append(",".join(cells))
-        self._fh.write("\n".join(out) + "\n")
+        fmt = [("%.17g" if b.dtype.kind == "f" else "%d") for b in blocks
+               for _ in range(b.shape[1])]
+        table = np.hstack([b.astype(np.float64) for b in blocks])  # ints below 2**53: exact
+        np.savetxt(self._fh, table, fmt=fmt, delimiter=",")  # %.17g: exact round trip
         self._fh.flush()
 
     def flush(self) -> None:

@@ -212,10 +212,10 @@ def numeric_columns(
     """
     idx = list(indices)
     lines = np.array([n for n, _ in table.rows], dtype=np.int64)
-    whole = _parse_all(table)
+    fast = _parse_used(table, idx)
     cells: list[list[str]] = []
-    if whole is not None:
-        values, ok = whole[:, idx], np.ones(len(table.rows), dtype=bool)
+    if fast is not None:
+        values, ok = fast, np.ones(len(table.rows), dtype=bool)
     else:
         cells = [[row[i] for i in idx] for row in cells_of(table)]
         if table.decimal_comma:
@@ -240,22 +240,18 @@ def numeric_columns(
     return values[ok], lines[ok], skipped
 
 
-def _parse_all(table: TextTable) -> NDArray[np.float64] | None:
-    """Every cell of every row in one C-level parse (None when some cell is not a number)."""
+def _parse_used(table: TextTable, idx: list[int]) -> NDArray[np.float64] | None:
+    """The used cells of every row in one pass of numpy's C parser (None: some cell is not
+    a number, or the table needs the row-by-row path)."""
     if not table.rows or table.decimal_comma:
         return None
-    sep = table.delimiter or " "
-    blob = sep.join(text for _, text in table.rows)
-    if '"' in blob or "'" in blob or (sep != " " and sep + sep in blob):
-        return None
+    blob = "\n".join(text for _, text in table.rows)
     try:
-        flat = np.fromstring(blob, sep=sep)
+        values = np.loadtxt(io.StringIO(blob), delimiter=table.delimiter, usecols=idx,
+                            ndmin=2, comments=None, quotechar='"', dtype=np.float64)
     except ValueError:
         return None
-    width = len(table.header)
-    if flat.size != len(table.rows) * width:
-        return None
-    return flat.reshape(len(table.rows), width)
+    return values if values.shape == (len(table.rows), len(idx)) else None
 
 
 def _is_number(cell: str) -> bool:
