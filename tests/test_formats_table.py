@@ -130,6 +130,13 @@ def test_unitless_time_inferred_from_its_step(tmp_path, rng):
     assert "time column 'time' in us" in " ".join(rec.meta["load_report"].assumed)
 
 
+def test_mapping_is_refused_for_typed_formats(tmp_path, rng):
+    t, gyr, acc, mag = _samples(rng, 5)
+    path = io.save(tmp_path / "r.h5", Recording(gyr=gyr, acc=acc, mag=mag, t_s=t))
+    with pytest.raises(ValueError, match=r"r\.h5: columns= \(--map\) applies to delimited text"):
+        io.load(path, columns={"acc_x_g": "AccX"})
+
+
 def test_bad_mapping_is_named(tmp_path, rng):
     path, _ = _arduino(tmp_path, rng)
     with pytest.raises(ValueError, match=r"'acc_x_furlong' is not an ahrskit column name"):

@@ -43,6 +43,8 @@ __all__ = ["RecordingFileWriter", "read", "read_estimate", "recording_from_table
 DEVICE_KEYS = ("gyro_range_dps", "accel_range_g", "mag_bits", "mag_asa")
 #: Comment keys with a meaning of their own (all others are kept in ``Recording.meta``).
 RESERVED_KEYS = {"rate_hz", "meta", "device", "format", *DEVICE_KEYS}
+#: :func:`ahrskit.io.load` passes ``columns=`` (``--map``) to this format's reader.
+ACCEPTS_COLUMNS = True
 #: Significant digits of the estimate file (time: 15, µs at 10⁹ s).
 ESTIMATE_DIGITS = "%.9g"
 TIME_DIGITS = "%.15g"

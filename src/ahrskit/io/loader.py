@@ -52,6 +52,9 @@ def load(
     module = format_module(path, "recording_reader")
     if not path.exists():
         raise fail(path, "no such file")
+    if columns and not getattr(module, "ACCEPTS_COLUMNS", False):
+        raise fail(path, "columns= (--map) applies to delimited text files; this format names "
+                   "its fields itself")
     options = LoadOptions(columns=dict(columns) if columns else None, strict=strict)
     try:
         return module.read(path, options)
