@@ -137,6 +137,19 @@ def test_mapping_is_refused_for_typed_formats(tmp_path, rng):
         io.load(path, columns={"acc_x_g": "AccX"})
 
 
+def test_time_written_as_dates(tmp_path):
+    path = tmp_path / "dates.csv"
+    path.write_text("Computer time,AccX_g,AccY_g,AccZ_g,GyroX_dps,GyroY_dps,GyroZ_dps\n"
+                    "2024-05-01 10:00:00.000,0,0,1,1,0,0\n2024-05-01 10:00:00.010,0,0,1,2,0,0\n"
+                    "garbled,0,0,1,3,0,0\n2024-05-01T10:00:00.030,0,0,1,4,0,0\n")
+    rec = io.load(path, columns={"t_s": "Computer time"})
+    assert np.allclose(rec.t_s - rec.t_s[0], [0.0, 0.01, 0.03])
+    assert rec.t_s[0] == pytest.approx(1714557600.0)  # 2024-05-01T10:00:00 UTC
+    assert np.allclose(np.degrees(rec.gyr[:, 0]), [1, 2, 4])
+    [skip] = rec.meta["load_report"].skipped
+    assert skip.line == 4 and "not a date" in skip.reason
+
+
 def test_bad_mapping_is_named(tmp_path, rng):
     path, _ = _arduino(tmp_path, rng)
     with pytest.raises(ValueError, match=r"'acc_x_furlong' is not an ahrskit column name"):

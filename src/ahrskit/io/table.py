@@ -18,6 +18,7 @@ skipped: the longest strictly increasing run of samples is kept, the others repo
 from __future__ import annotations
 
 import bisect
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +30,13 @@ from numpy.typing import NDArray
 from ahrskit.io._common import LoadOptions, fail
 from ahrskit.io.columns import Column, assign_columns
 from ahrskit.io.report import LoadReport, SkippedRow
-from ahrskit.io.text_table import TextTable, decode_text, numeric_columns, read_text_table
+from ahrskit.io.text_table import (
+    TextTable,
+    cells_of_row,
+    decode_text,
+    numeric_columns,
+    read_text_table,
+)
 from ahrskit.io.units import CANONICAL_UNITS, SENSORS, known_units, unit_factor
 
 __all__ = ["SensorTable", "parse_table", "read_table_file"]
@@ -201,11 +208,18 @@ def parse_table(
     except ValueError as exc:
         raise fail(path, str(exc)) from None
     groups = _group(path, used)
-    order = [c for s in groups for c in groups[s]]
+    clock = _datetime_column(path, table, groups)
+    order = [c for s in groups for c in groups[s] if clock is None or s != "time"]
     values, lines, bad = numeric_columns(
         table, [c.index for c in order], [c.sensor == "quat_ref" for c in order])
     report = LoadReport(str(path), fmt, ignored=ignored, assumed=list(table.notes))
     skipped = table.skipped + bad
+    if clock is not None:
+        values = np.column_stack([values, clock[np.searchsorted(clock_lines(table), lines)]])
+        # time moves to the end, as its values (now in s) are the last column
+        groups["time"] = [dataclasses.replace(groups.pop("time")[0], unit="s")]
+        report.assumed.append(f"time column {groups['time'][0].header!r} holds dates and "
+                              "times: seconds since 1970-01-01 (UTC unless the text says)")
     _check_strict(path, options, skipped)
     if values.shape[0] == 0:
         raise fail(path, "no data rows after the header" + (
@@ -254,6 +268,40 @@ def parse_table(
                 data[sensor] = data[sensor][:, 0]
     report.skipped = sorted(skipped, key=lambda s: s.line)
     return SensorTable(data, units, lines, dict(table.meta), report, counts)
+
+
+def clock_lines(table: TextTable) -> NDArray[np.int64]:
+    """Line numbers of the rows (ascending), to pick per-row values by line."""
+    return np.array([n for n, _ in table.rows], dtype=np.int64)
+
+
+def _datetime_column(path: Path, table: TextTable, groups: dict[str, list[Column]]):
+    """Seconds since the epoch of a time column written as dates (ISO 8601), else None.
+
+    Rows whose date cannot be read are removed from ``table.rows`` and reported.
+    """
+    if "time" not in groups or not table.rows:
+        return None
+    col = groups["time"][0].index
+    cells = [cells_of_row(table, text)[col].strip().strip('"') for _, text in table.rows]
+    try:
+        float(cells[0])
+        return None  # numbers: the ordinary path
+    except ValueError:
+        pass
+    try:
+        np.datetime64(cells[0].replace(" ", "T"), "ns")
+    except ValueError:
+        return None
+    seconds = np.full(len(cells), np.nan)
+    for k, cell in enumerate(cells):
+        try:
+            seconds[k] = np.datetime64(cell.replace(" ", "T"), "ns").astype(np.int64) * 1e-9
+        except ValueError:
+            table.skipped.append(SkippedRow(table.rows[k][0], f"time {cell[:40]!r} is not a date"))
+    keep = np.isfinite(seconds)
+    table.rows = [r for r, ok in zip(table.rows, keep, strict=True) if ok]
+    return seconds[keep]
 
 
 def load_text_table(path: Path, raw: bytes | None = None) -> TextTable:

@@ -26,7 +26,9 @@ from numpy.typing import NDArray
 from ahrskit.io._common import fail
 from ahrskit.io.report import SkippedRow
 
-__all__ = ["TextTable", "cells_of", "decode_text", "numeric_columns", "read_text_table"]
+__all__ = [
+    "TextTable", "cells_of", "cells_of_row", "decode_text", "numeric_columns", "read_text_table",
+]
 
 _DELIMITERS = (",", ";", "\t")
 _NUMBER = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*$")
@@ -187,6 +189,11 @@ def _collect_rows(table: TextTable, lines: list[str], body_start: int) -> None:
         table.decimal_comma = any(_DECIMAL_COMMA.match(c) for c in first)
         if table.decimal_comma:
             table.notes.append("decimal comma (1,5 = 1.5)")
+
+
+def cells_of_row(table: TextTable, text: str) -> list[str]:
+    """The cells of one row's text."""
+    return _split(text, table.delimiter)
 
 
 def cells_of(table: TextTable) -> list[list[str]]:
