@@ -128,3 +128,33 @@ def test_damaged_field_files_are_value_errors(tmp_path):
 def test_fixtures_are_small():
     total = sum(f.stat().st_size for f in FIELD.rglob("*") if f.is_file())
     assert total < 400_000
+
+
+def test_sensor_logger_zip_reads_like_its_folder(tmp_path):
+    import zipfile
+
+    archive = tmp_path / "2024-05-01_10-00-00.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for f in (FIELD / "sensorlogger").iterdir():
+            zf.write(f, f.name)
+    folder, zipped = io.load(FIELD / "sensorlogger"), io.load(archive)
+    assert np.array_equal(folder.gyr, zipped.gyr) and np.array_equal(folder.acc, zipped.acc)
+
+
+def test_a_loaded_field_recording_saves_and_reloads(tmp_path):
+    pytest.importorskip("pyulog")
+    rec = io.load(FIELD / "px4.ulg")
+    back = io.load(io.save(tmp_path / "px4.h5", rec))
+    assert np.array_equal(back.gyr, rec.gyr) and np.array_equal(back.quat_ref, rec.quat_ref)
+    assert back.meta["load_report"].format == "ahrskit-hdf5"
+
+
+def test_folders_of_recordings_include_bag_and_phone_folders(tmp_path):
+    import shutil
+
+    shutil.copytree(FIELD / "sensorlogger", tmp_path / "phone")
+    shutil.copytree(FIELD / "ros2_bag", tmp_path / "bag")
+    shutil.copy(FIELD / "px4.ulg", tmp_path / "flight.ulg")
+    names = [p.name for p in io.expand_paths([tmp_path])]
+    assert names == ["bag", "flight.ulg", "phone"]
+    assert io.expand_paths([tmp_path / "bag"]) == [tmp_path / "bag"]
