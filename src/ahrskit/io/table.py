@@ -231,30 +231,9 @@ def parse_table(
     for sensor, cols in groups.items():
         data[sensor] = values[:, start:start + len(cols)]
         start += len(cols)
-    counts: set[str] = set()
-    for sensor in [s for s in VECTOR_SENSORS if s in groups]:
-        cols = groups[sensor]
-        unit = cols[0].unit or (default_units or {}).get(sensor)
-        if unit is None:
-            unit = _infer_vector_unit(path, sensor, cols, data[sensor])
-            report.assumed.append(f"{sensor} in {unit} (no unit in the header; from the "
-                                  f"magnitudes, median norm {_median_norm(data[sensor]):.4g})")
-        col = Column(cols[0].index, cols[0].header, sensor, cols[0].axis, unit)
-        factor = _factor(path, sensor, col)
-        if factor is None:
-            counts.add(sensor)
-        else:
-            data[sensor] = data[sensor] * factor
-        units[sensor] = unit
-        report.read[sensor] = _describe(cols, unit)
+    counts = _to_si(path, groups, data, units, report, default_units)
     if "time" in groups:
-        col = groups["time"][0]
-        factor, assumption = _time_unit(path, col, data["time"][:, 0])
-        if assumption:
-            report.assumed.append(assumption)
-        data["time"] = data["time"][:, 0] * factor
-        units["time"] = col.unit or "inferred"
-        report.read["time"] = _describe([col], col.unit)
+        data["time"] = _time_to_s(path, groups["time"][0], data["time"][:, 0], units, report)
         keep, disorder = time_order_skips(data["time"], lines)
         _check_strict(path, options, skipped + disorder)
         if disorder:
@@ -270,6 +249,37 @@ def parse_table(
     return SensorTable(data, units, lines, dict(table.meta), report, counts)
 
 
+def _to_si(path: Path, groups: dict[str, list[Column]], data: dict[str, NDArray], units: dict,
+           report: LoadReport, default_units: Mapping[str, str] | None) -> set[str]:
+    """Sensor columns of ``data`` converted to SI in place; returns the sensors in counts."""
+    counts: set[str] = set()
+    for sensor in [s for s in VECTOR_SENSORS if s in groups]:
+        cols = groups[sensor]
+        unit = cols[0].unit or (default_units or {}).get(sensor)
+        if unit is None:
+            unit = _infer_vector_unit(path, sensor, cols, data[sensor])
+            report.assumed.append(f"{sensor} in {unit} (no unit in the header; from the "
+                                  f"magnitudes, median norm {_median_norm(data[sensor]):.4g})")
+        factor = _factor(path, sensor, dataclasses.replace(cols[0], unit=unit))
+        if factor is None:
+            counts.add(sensor)
+        else:
+            data[sensor] = data[sensor] * factor
+        units[sensor] = unit
+        report.read[sensor] = _describe(cols, unit)
+    return counts
+
+
+def _time_to_s(path: Path, col: Column, t: NDArray, units: dict, report: LoadReport) -> NDArray:
+    """The time column in s (unit from the header, or inferred and reported)."""
+    factor, assumption = _time_unit(path, col, t)
+    if assumption:
+        report.assumed.append(assumption)
+    units["time"] = col.unit or "inferred"
+    report.read["time"] = _describe([col], col.unit)
+    return t * factor
+
+
 def clock_lines(table: TextTable) -> NDArray[np.int64]:
     """Line numbers of the rows (ascending), to pick per-row values by line."""
     return np.array([n for n, _ in table.rows], dtype=np.int64)
@@ -283,16 +293,17 @@ def _datetime_column(path: Path, table: TextTable, groups: dict[str, list[Column
     if "time" not in groups or not table.rows:
         return None
     col = groups["time"][0].index
-    cells = [cells_of_row(table, text)[col].strip().strip('"') for _, text in table.rows]
+    first = cells_of_row(table, table.rows[0][1])[col].strip().strip('"')
     try:
-        float(cells[0])
+        float(first)
         return None  # numbers: the ordinary path
     except ValueError:
         pass
     try:
-        np.datetime64(cells[0].replace(" ", "T"), "ns")
+        np.datetime64(first.replace(" ", "T"), "ns")
     except ValueError:
         return None
+    cells = [cells_of_row(table, text)[col].strip().strip('"') for _, text in table.rows]
     seconds = np.full(len(cells), np.nan)
     for k, cell in enumerate(cells):
         try:
