@@ -72,6 +72,16 @@ def test_decimal_comma_with_semicolons(tmp_path):
     assert any("decimal comma" in a for a in rec.meta["load_report"].assumed)
 
 
+def test_free_text_preamble_before_the_header(tmp_path):
+    path = tmp_path / "pre.csv"
+    path.write_text("MPU9250 logger v3\nDevice: board-7\n\n"
+                    "t_s,gyr_x_rad_s,gyr_y_rad_s,gyr_z_rad_s,acc_x_g,acc_y_g,acc_z_g\n"
+                    "0,0,0,0,0,0,1\n0.01,0,0,0,0,0,1\n")
+    rec = io.load(path)
+    assert len(rec) == 2 and rec.meta["Device"] == "board-7"
+    assert "lines 1-3 before the header read as a preamble" in rec.meta["load_report"].assumed[0]
+
+
 def test_whitespace_and_tab_delimited(tmp_path, rng):
     t, gyr, acc, _ = _samples(rng)
     rows = np.column_stack([t, gyr, acc])

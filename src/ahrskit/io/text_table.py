@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import re
 from collections.abc import Sequence
@@ -133,6 +134,14 @@ def read_text_table(path: Path, text: str) -> TextTable:
         break
     if start is None:
         raise fail(path, "no header row (column names) found")
+    notes: list[str] = []
+    header_at = _header_after_preamble(lines, start)
+    if header_at > start:
+        preamble = [ln.strip() for ln in lines[start - 1 : header_at - 1] if ln.strip()]
+        comments += preamble
+        notes.append(f"lines {start}-{header_at - 1} before the header read as a preamble "
+                     f"(first: {preamble[0][:40]!r})")
+        start = header_at
     sample = [ln for ln in (x.strip() for x in lines[start - 1 : start + 20]) if ln]
     delimiter = _sniff([ln for ln in sample if not ln.startswith("#")])
     first = _split(lines[start - 1].strip(), delimiter)
@@ -152,9 +161,28 @@ def read_text_table(path: Path, text: str) -> TextTable:
     else:
         header = first
     header = [h.strip().strip('"').strip() for h in header]
-    table = TextTable(header, header_line, [], _comment_meta(comments), delimiter)
+    table = TextTable(header, header_line, [], _comment_meta(comments), delimiter, notes=notes)
     _collect_rows(table, lines, body_start)
     return table
+
+
+#: Lines searched for the header below a free-text preamble.
+PREAMBLE_MAX = 50
+
+
+def _header_after_preamble(lines: list[str], start: int) -> int:
+    """The first line from ``start`` that is text followed by a numeric row of as many
+    fields (the header below a logger's free-text preamble); ``start`` if there is none."""
+    body = [(n, lines[n - 1].strip()) for n in range(start, min(len(lines), start + PREAMBLE_MAX))
+            if lines[n - 1].strip() and not lines[n - 1].strip().startswith("#")]
+    for (n, text), (_, following) in itertools.pairwise(body):
+        delimiter = _sniff([text, following])
+        a, b = _split(text, delimiter), _split(following, delimiter)
+        if _is_numeric_row(a):
+            break  # data reached: the header is above (or in a comment)
+        if _is_numeric_row(b) and len(a) == len(b):
+            return n
+    return start
 
 
 def _count_fields(line: str, delimiter: str | None) -> int:
