@@ -3,13 +3,53 @@
 from __future__ import annotations
 
 import argparse
+import math
+
+
+def _positive_number(what: str, unit: str):
+    """An argparse ``type``: a finite number > 0 (``what`` and ``unit`` name it in errors)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{what} must be a number of {unit}; got {text!r}"
+            ) from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(
+                f"{what} must be a positive finite number of {unit}; got {text!r}"
+            )
+        return value
+
+    return parse
+
+
+def _positive_int(what: str):
+    """An argparse ``type``: an integer > 0."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be an integer; got {text!r}") from None
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"{what} must be positive; got {text!r}")
+        return value
+
+    return parse
 
 
 def add_device_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of every command that talks to a device (record, calibrate, live)."""
     g = parser.add_argument_group("device")
     g.add_argument("--port", help="serial port of the board (e.g. /dev/ttyUSB0)")
-    g.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
+    g.add_argument(
+        "--baud",
+        type=_positive_int("--baud"),
+        default=115200,
+        help="serial baud rate (default 115200)",
+    )
     g.add_argument(
         "--i2c-bus", type=int, default=None, help="read the IMU directly on this Linux I2C bus"
     )
@@ -24,7 +64,12 @@ def add_device_arguments(parser: argparse.ArgumentParser) -> None:
         default="",
         help="with --simulate: drop=P,corrupt=P,garbage=P,seed=N (probabilities per frame)",
     )
-    g.add_argument("--seconds", type=float, default=None, help="stop after this many seconds")
+    g.add_argument(
+        "--seconds",
+        type=_positive_number("--seconds", "seconds"),
+        default=None,
+        help="stop after this many seconds (> 0; default: until Ctrl-C or the end)",
+    )
     g.add_argument(
         "--stream-format",
         choices=("auto", "binary", "text"),
@@ -34,7 +79,7 @@ def add_device_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--sim-speed",
-        type=float,
+        type=_positive_number("--sim-speed", "times real time"),
         default=1.0,
         help="with --simulate: real-time factor of the simulated board (default 1)",
     )

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
 import time
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     add_device_arguments(p)
     p.add_argument("--out", required=True, metavar="FILE", help="output recording (.h5/.csv)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out if it exists (it is replaced only once the first sample arrives)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
     return p
@@ -83,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     """Record; returns 0 when samples were written, 1 when none arrived."""
     from ahrskit.devices.session import session_from_args
 
+    check_output_path(args.out, force=args.force)
     started = time.monotonic()
     writer = None
     times: list[float] = []
@@ -108,6 +116,39 @@ def run(args: argparse.Namespace) -> int:
     summary = _summary(session, writer, times, interrupted, time.monotonic() - started, args.out)
     _print_summary(summary, args.json)
     return 0 if summary["samples_written"] > 0 else 1
+
+
+#: Suffixes ``record`` writes (the formats of :func:`ahrskit.io.writer.open_writer`).
+RECORDING_SUFFIXES = (".h5", ".hdf5", ".csv")
+
+
+def check_output_path(path: str | Path, *, force: bool) -> None:
+    """Refuse an output ``path`` that cannot or must not be written, before any work starts.
+
+    Raises ``ValueError`` naming the fix when the suffix is not a recording format, the
+    folder is missing or not writable, the path is a folder, or the file exists and
+    ``force`` is False.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in RECORDING_SUFFIXES:
+        raise ValueError(
+            f"--out {path}: unknown recording suffix {path.suffix!r}; use .h5, .hdf5 or .csv"
+        )
+    folder = path.parent
+    if not folder.is_dir():
+        raise ValueError(
+            f"--out {path}: the folder {folder} does not exist; create it first "
+            f"(mkdir -p {folder}) or choose another --out"
+        )
+    if path.is_dir():
+        raise ValueError(f"--out {path} is a folder; give a file name such as {path / 'run.h5'}")
+    if path.exists() and not force:
+        raise ValueError(
+            f"--out {path} exists; pass --force to replace it, or choose another --out"
+        )
+    target = path if path.exists() else folder
+    if not os.access(target, os.W_OK):
+        raise ValueError(f"--out {path}: {target} is not writable; choose another --out")
 
 
 def _open_writer(path, session):
