@@ -21,6 +21,8 @@ FUZZ = settings(
 
 int16 = st.integers(-32768, 32767)
 vec = st.tuples(int16, int16, int16)
+ak8963 = st.integers(-32760, 32760)  # the magnetometer's 16-bit output range
+mag_vec = st.tuples(ak8963, ak8963, ak8963)
 
 
 def feed_in_chunks(parser: FrameParser, data: bytes, cuts: list[int]):
@@ -45,9 +47,9 @@ def test_arbitrary_bytes_never_crash_nor_yield_samples(data, cuts):
 # One event between two consecutive sample numbers: the frame sent intact, not sent at all,
 # sent with a burst error (≤ 16 bits in its payload/CRC), or preceded by garbage.
 event = st.one_of(
-    st.tuples(st.just("ok"), vec, vec, vec),
-    st.tuples(st.just("drop"), vec, vec, vec),
-    st.tuples(st.just("corrupt"), vec, vec, vec, st.integers(0, 200), st.integers(1, 0xFFFF)),
+    st.tuples(st.just("ok"), vec, vec, mag_vec),
+    st.tuples(st.just("drop"), vec, vec, mag_vec),
+    st.tuples(st.just("corrupt"), vec, vec, mag_vec, st.integers(0, 200), st.integers(1, 0xFFFF)),
     st.tuples(st.just("garbage"), st.binary(min_size=1, max_size=80), st.booleans()),
 )
 

@@ -101,7 +101,7 @@ def make_driver(bus, **kw):
 def test_configuration_writes_and_hello():
     bus = FakeBus()
     drv = make_driver(bus, gyro_fs_sel=2, accel_fs_sel=3, dlpf_cfg=4, smplrt_div=4)
-    items = FrameParser().feed(drv.begin())
+    items = FrameParser().feed(drv.begin() + drv.poll())  # a hello is believed with a sample
     hello = items[0]
     assert isinstance(hello, Hello)
     assert hello.who_am_i == 0x71 and hello.has_mag and hello.mag_wia == 0x48
@@ -136,17 +136,16 @@ def test_burst_read_decodes_big_endian_and_mag_little_endian():
 def test_fake_mpu9250_without_magnetometer(who):
     bus = FakeBus(who=who, mag=False)
     drv = make_driver(bus)
-    hello = FrameParser().feed(drv.begin())[0]
+    hello, sample = FrameParser().feed(drv.begin() + drv.poll())
     assert hello.who_am_i == who and not hello.has_mag and hello.mag_wia == 0
     assert hello.device_config().name == "MPU9250"
-    sample = FrameParser(hello).feed(drv.poll())[0]
     assert sample.mag is None
 
 
 def test_mpu6050_at_ad0_high_no_accel_config2():
     bus = FakeBus(who=0x68, mag=False, address=0x69)
     drv = make_driver(bus)
-    hello = FrameParser().feed(drv.begin())[0]
+    hello = FrameParser().feed(drv.begin() + drv.poll())[0]
     assert hello.mpu_address == 0x69 and hello.device_config().name == "MPU6050"
     assert not any(reg == 0x1D for _, reg, _ in bus.writes)
 

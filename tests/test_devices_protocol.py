@@ -10,6 +10,7 @@ import pytest
 
 from ahrskit.devices import FrameParser, Hello, TextLineParser, crc16_ccitt_false
 from ahrskit.devices.faults import FaultInjector, FaultSpec
+from ahrskit.devices.plausibility import MAX_GAP_S
 from ahrskit.devices.protocol import (
     SAMPLE_STRUCT,
     STATUS_IMU_I2C_ERROR,
@@ -21,25 +22,33 @@ from ahrskit.devices.protocol import (
     encode_samples,
     encode_stats,
 )
+from ahrskit.devices.protocol import crc32 as crc32_ieee
 
 
 def samples_of(items):
     return [i for i in items if isinstance(i, RawSample)]
 
 
-def test_crc_check_value_and_known_frame():
-    # CRC-16/CCITT-FALSE check value of the catalogue of parametrised CRCs
+def test_crc_check_values_and_known_frames():
+    # check values of the catalogue of parametrised CRCs (CRC-16/CCITT-FALSE, CRC-32/ISO-HDLC)
     assert crc16_ccitt_false(b"123456789") == 0x29B1
     assert crc16_ccitt_false(b"") == 0xFFFF
-    frame = encode_frame(0x02, b"\x01\x02")
-    assert frame[:4] == b"\xa5\x5a\x02\x02"
-    assert int.from_bytes(frame[-2:], "big") == crc16_ccitt_false(b"\x02\x02\x01\x02")
+    assert crc32_ieee(b"123456789") == 0xCBF43926
+    v1 = encode_frame(0x02, b"\x01\x02", version=1)
+    assert v1[:4] == b"\xa5\x5a\x02\x02"
+    assert int.from_bytes(v1[-2:], "big") == crc16_ccitt_false(b"\x02\x02\x01\x02")
+    v2 = encode_frame(0x02, b"\x01\x02")
+    assert v2[:4] == b"\xa5\x5a\x82\x02" and len(v2) == 4 + 2 + 4
+    assert int.from_bytes(v2[-4:], "little") == crc32_ieee(b"\x82\x02\x01\x02")
 
 
-def test_sample_frame_layout_by_hand():
-    frame = encode_sample(0x1234, 0x89ABCDEF, (1, -2, 3), (-4, 5, -6), (7, 8, -9), 0x05, -10)
-    assert len(frame) == 4 + 27 + 2
-    payload = frame[4:-2]
+@pytest.mark.parametrize(("version", "crc_bytes"), [(1, 2), (2, 4)])
+def test_sample_frame_layout_by_hand(version, crc_bytes):
+    frame = encode_sample(
+        0x1234, 0x89ABCDEF, (1, -2, 3), (-4, 5, -6), (7, 8, -9), 0x05, -10, version
+    )
+    assert len(frame) == 4 + 27 + crc_bytes
+    payload = frame[4:-crc_bytes]
     assert payload[:2] == b"\x34\x12"  # seq little-endian
     assert payload[2:6] == b"\xef\xcd\xab\x89"  # t_us little-endian
     assert payload[6:8] == b"\x01\x00" and payload[8:10] == b"\xfe\xff"  # ax=1, ay=-2
@@ -49,8 +58,12 @@ def test_sample_frame_layout_by_hand():
 
 def test_hello_round_trip_and_config():
     h = Hello(who_am_i=0x71, asa=(176, 177, 165), gyro_fs_sel=2, accel_fs_sel=3, next_seq=7)
-    items = FrameParser().feed(encode_hello(h))
-    assert items == [h]
+    sample = encode_sample(7, 1000, (1, 2, 3), (4, 5, 6), (7, 8, 9), 1)
+    parser = FrameParser()
+    assert parser.feed(encode_hello(h)) == []  # believed once the next sample agrees
+    items = parser.feed(sample)
+    assert items[0] == h and parser.hello == h
+    assert (items[1].seq, items[1].mag) == (7, (7, 8, 9))
     cfg = h.device_config()
     assert (cfg.name, cfg.gyro_range_dps, cfg.accel_range_g, cfg.mag_asa) == (
         "MPU9250",
@@ -61,19 +74,20 @@ def test_hello_round_trip_and_config():
     assert Hello(who_am_i=0x68, has_mag=False).device_config().name == "MPU6050"
 
 
-def stream(n, start_seq=0, t0=1000, period=10_000):
+def stream(n, start_seq=0, t0=1000, period=10_000, version=2):
     seq = (start_seq + np.arange(n)) % 65536
     t = (t0 + period * np.arange(n)) % (1 << 32)
     acc = np.stack([np.arange(n), -np.arange(n), np.full(n, 8192)], axis=1)
     gyr = np.stack([np.arange(n) * 3, np.arange(n) % 7, -np.arange(n)], axis=1)
     mag = np.stack([np.full(n, 100), np.arange(n), np.full(n, -50)], axis=1)
-    return encode_samples(seq, t, acc, gyr, mag, np.ones(n, int)), acc, gyr, mag
+    frames = encode_samples(seq, t, acc, gyr, mag, np.ones(n, int), version=version)
+    return frames, acc, gyr, mag
 
 
-@pytest.mark.parametrize("chunk", [1, 2, 7, 33, 1000])
-def test_chunked_feeding_gives_every_sample(chunk):
-    frames, acc, gyr, mag = stream(50)
-    data = encode_hello(Hello()) + b"".join(frames)
+@pytest.mark.parametrize(("chunk", "version"), [(1, 2), (2, 1), (7, 2), (33, 2), (1000, 1)])
+def test_chunked_feeding_gives_every_sample(chunk, version):
+    frames, acc, gyr, mag = stream(50, version=version)
+    data = encode_hello(Hello(version=version)) + b"".join(frames)
     parser = FrameParser()
     items = []
     for k in range(0, len(data), chunk):
@@ -102,11 +116,11 @@ def test_garbage_with_false_sync_does_not_swallow_next_frame():
 
 
 def test_known_header_with_wrong_length_is_a_false_sync():
-    frames, *_ = stream(2)
-    junk = b"\xa5\x5a\x02\x05"
+    frames, *_ = stream(3)
+    junk = b"\xa5\x5a\x82\x05"
     parser = FrameParser()
-    got = samples_of(parser.feed(frames[0] + junk + frames[1]))
-    assert [s.seq for s in got] == [0, 1]
+    got = samples_of(parser.feed(frames[0] + junk + frames[1] + frames[2]))
+    assert [s.seq for s in got] == [0, 1, 2]
     assert parser.stats.false_syncs == 1 and parser.stats.garbage_bytes == 4
 
 
@@ -131,13 +145,49 @@ def test_sequence_wrap_is_not_a_drop_and_gaps_across_wrap_are():
     assert parser.stats.dropped == 3
 
 
-def test_more_than_65535_lost_frames_resolved_by_time():
+def test_more_than_65535_lost_frames_resolved_by_time_once_the_next_frames_agree():
     parser = FrameParser(Hello(rate_hz=100))
-    a = encode_sample(10, 0, (0, 0, 0), (0, 0, 0))
+    before, *_ = stream(3, start_seq=8, t0=0)
     # 70000 samples later: seq 10 + 70001 mod 65536, time 70001 periods later
-    b = encode_sample((10 + 70001) % 65536, 70001 * 10_000, (0, 0, 0), (0, 0, 0))
-    parser.feed(a + b)
-    assert parser.stats.dropped == 70000
+    after, *_ = stream(3, start_seq=(10 + 70001) % 65536, t0=70003 * 10_000)
+    got = samples_of(parser.feed(b"".join(before) + after[0]))
+    assert len(got) == 3 and parser.stats.dropped == 0  # one frame alone is not believed
+    got = samples_of(parser.feed(after[1] + after[2]))
+    assert [s.t_us for s in got] == [70003 * 10_000 + k * 10_000 for k in range(3)]
+    assert parser.stats.dropped == 70000 and parser.stats.time_jumps == 1
+    assert parser.stats.implausible == 0
+
+
+@pytest.mark.parametrize("jump", ["seq", "time", "both", "backwards"])
+def test_a_crc_valid_frame_that_jumps_alone_is_not_believed(jump):
+    """The issue's fuzz finding: a damaged frame that passes its CRC carries a random seq and
+    device time; it must not move every later sample nor inflate ``dropped``."""
+    frames, *_ = stream(10)
+    seq, t_us = 5, 1000 + 5 * 10_000
+    if jump in ("seq", "both"):
+        seq = 40_000
+    if jump in ("time", "both"):
+        t_us += round(3 * MAX_GAP_S * 1e6)
+    if jump == "backwards":
+        t_us = 7
+    false = encode_sample(seq, t_us, (1, 2, 3), (4, 5, 6), (7, 8, 9), 1)
+    parser = FrameParser(Hello())
+    got = samples_of(parser.feed(b"".join(frames[:5]) + false + b"".join(frames[6:])))
+    got += samples_of(parser.finish())
+    assert [s.seq for s in got] == [0, 1, 2, 3, 4, 6, 7, 8, 9]
+    assert [s.t_us for s in got] == [1000 + k * 10_000 for k in (0, 1, 2, 3, 4, 6, 7, 8, 9)]
+    assert parser.stats.dropped == 1 and parser.stats.implausible == 1
+    assert parser.stats.time_jumps == parser.stats.device_resets == 0
+
+
+def test_impossible_counts_and_status_bits_are_not_believed():
+    frames, *_ = stream(4)
+    reserved = encode_sample(2, 21_000, (0, 0, 0), (0, 0, 0), (1, 1, 1), 0x41)
+    beyond_ak8963 = encode_sample(2, 21_000, (0, 0, 0), (0, 0, 0), (32767, 0, 0), 1)
+    parser = FrameParser(Hello())
+    got = samples_of(parser.feed(b"".join(frames[:2]) + reserved + beyond_ak8963 + frames[3]))
+    assert [s.seq for s in got] == [0, 1, 3]
+    assert parser.stats.implausible == 2 and parser.stats.dropped == 1
 
 
 def test_device_time_unwraps_past_32_bits():
@@ -149,10 +199,10 @@ def test_device_time_unwraps_past_32_bits():
 
 
 def test_duplicate_frame_is_skipped_and_counted():
-    frames, *_ = stream(3)
+    frames, *_ = stream(4)
     parser = FrameParser()
-    got = samples_of(parser.feed(frames[0] + frames[1] + frames[1] + frames[2]))
-    assert [s.seq for s in got] == [0, 1, 2]
+    got = samples_of(parser.feed(frames[0] + frames[1] + frames[1] + frames[2] + frames[3]))
+    assert [s.seq for s in got] == [0, 1, 2, 3]
     assert parser.stats.duplicates == 1 and parser.stats.dropped == 0
 
 
@@ -166,6 +216,49 @@ def test_boot_hello_restarts_sequence_and_keeps_time_increasing():
     t = [s.t_us for s in got]
     assert all(b > a for a, b in itertools.pairwise(t))
     assert parser.stats.device_resets == 1 and parser.stats.dropped == 0
+
+
+def test_false_hello_changes_no_configuration():
+    """A hello whose configuration the next samples contradict is not believed (the issue's
+    fuzz run: two false hellos switched the magnetometer off for 40,225 real samples)."""
+    frames, *_ = stream(8)
+    no_mag_boot = encode_hello(Hello(who_am_i=0x70, mag_wia=0, has_mag=False, next_seq=4))
+    other_range = encode_hello(Hello(gyro_fs_sel=3, boot=False, next_seq=6))
+    parser = FrameParser()
+    items = parser.feed(
+        encode_hello(Hello()) + b"".join(frames[:4]) + no_mag_boot + b"".join(frames[4:6])
+    )
+    items += parser.feed(other_range + b"".join(frames[6:]))
+    got = samples_of(items)
+    assert [s.seq for s in got] == list(range(8)) and all(s.mag is not None for s in got)
+    assert parser.hello == Hello() and parser.stats.rejected_hellos == 2
+    assert parser.stats.device_resets == 0
+
+
+def test_reset_without_magnetometer_goes_on_with_the_new_configuration():
+    first, *_ = stream(3, t0=5_000_000)
+    no_mag = Hello(who_am_i=0x70, mag_wia=0, has_mag=False)
+    second = encode_samples(range(3), 250_000 + 10_000 * np.arange(3), np.ones((3, 3)),
+                            np.ones((3, 3)))  # fmt: skip
+    parser = FrameParser()
+    items = parser.feed(encode_hello(Hello()) + b"".join(first))
+    items += parser.feed(encode_hello(no_mag) + b"".join(second))
+    got = samples_of(items)
+    assert [s.mag is None for s in got] == [False] * 3 + [True] * 3
+    assert parser.hello == no_mag and parser.stats.device_resets == 1
+    t = [s.t_us for s in got]
+    assert all(b > a for a, b in itertools.pairwise(t))
+
+
+def test_reset_whose_hello_was_lost_is_seen_by_its_time_going_back():
+    first, *_ = stream(4, t0=5_000_000)
+    second, *_ = stream(4, t0=250_000)
+    parser = FrameParser(Hello())
+    got = samples_of(parser.feed(b"".join(first) + b"".join(second)))
+    assert [s.seq for s in got] == [0, 1, 2, 3] * 2
+    assert parser.stats.device_resets == 1 and parser.stats.dropped == 0
+    t = [s.t_us for s in got]
+    assert all(b > a for a, b in itertools.pairwise(t))
 
 
 def test_hello_on_request_resumes_sequence():

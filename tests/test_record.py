@@ -173,11 +173,11 @@ class _Bytes:
 
 
 def test_reader_detects_i2cdevlib_text_and_uses_the_fallback_config():
-    lines = b"".join(b"a/g:\t0\t0\t16384\t131\t0\t-131\r\n" for _ in range(5))
+    lines = b"".join(b"a/g:\t0\t0\t16384\t131\t0\t-131\r\n" for _ in range(12))
     reader = DeviceReader(_Bytes(b"garbage\r\n" + lines), fallback=device("MPU6050"))
     block = reader.poll()
     assert reader.fmt == "text" and reader.config_assumed
-    assert len(block) == 5 and block.mag is None
+    assert len(block) == 12 and block.mag is None
     assert np.allclose(block.acc[:, 2], 9.80665)
     assert np.allclose(block.gyr[:, 0], np.radians(131 / 131.072))  # 32768 / 250 LSB per °/s
     assert reader.stats.unparseable_lines == 1

@@ -18,6 +18,7 @@ import numpy as np
 
 from ahrskit.cli.common import add_device_arguments, add_method_arguments
 from ahrskit.cli.record import sigterm_as_interrupt
+from ahrskit.devices.protocol import STATUS_MAG_INVALID
 
 #: Panel refreshes per second.
 REFRESH_HZ = 4.0
@@ -61,6 +62,13 @@ def method_overrides(method: str, items: list[str]) -> dict[str, Any]:
     return params
 
 
+def _mag_valid(block, k: int) -> bool:
+    """Sample ``k`` has a field: not flagged MAG_OVERFLOW / absent, not an all-zero dropout."""
+    if block.mag is None:
+        return False
+    return not int(block.status[k]) & STATUS_MAG_INVALID and bool(block.mag[k].any())
+
+
 class _Attitude:
     """The estimator fed sample by sample, with the device time steps."""
 
@@ -85,7 +93,7 @@ class _Attitude:
             t = float(block.t_s[k])
             dt = self.period_s if self.last_t is None else t - self.last_t
             self.last_t = t
-            mag = None if mag_block is None else mag_block[k]
+            mag = mag_block[k] if _mag_valid(block, k) else None
             self.quat = self.estimator.update(gyr[k], acc[k], mag, dt=dt)
             self.updates += 1
             out.append((t, self.quat))

@@ -12,7 +12,7 @@
 
 from ahrskit.devices.driver import Mpu9250Driver
 from ahrskit.devices.faults import FaultInjector, FaultSpec
-from ahrskit.devices.parser import FrameParser, ParserStats, TextLineParser
+from ahrskit.devices.parser import FrameParser, ParserStats
 from ahrskit.devices.protocol import (
     Hello,
     RawSample,
@@ -25,6 +25,7 @@ from ahrskit.devices.protocol import (
 from ahrskit.devices.reader import DeviceReader, SampleBlock
 from ahrskit.devices.simulator import CountBlock, SimulatedDevice, hello_for, simulated_counts
 from ahrskit.devices.sources import DeviceDisconnected, I2CSource, SerialSource
+from ahrskit.devices.text_parser import TextLineParser
 
 __all__ = [
     "CountBlock",

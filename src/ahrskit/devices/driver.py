@@ -281,8 +281,6 @@ class Mpu9250Driver:
 
     def _sample_frame(self, t_us: int) -> bytes:
         acc, temp, gyr, mag, status = self.read_sample()
-        frame = encode_sample(
-            self.seq, t_us, acc, gyr, mag if self.has_mag else None, status, temp
-        )
+        frame = encode_sample(self.seq, t_us, acc, gyr, mag if self.has_mag else None, status, temp)
         self.seq = (self.seq + 1) & 0xFFFF
         return frame

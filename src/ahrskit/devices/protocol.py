@@ -1,15 +1,17 @@
-r"""The ahrskit serial protocol: frames, CRC-16/CCITT-FALSE, encoder and decoder.
+r"""The ahrskit serial protocol: frames, CRC-32 (v2) / CRC-16 (v1), encoder and decoder.
 
-One frame (all multi-byte fields little-endian except the CRC; see ``docs/protocol.md``)::
+One frame (all multi-byte payload fields little-endian; see ``docs/protocol.md``)::
 
-    +------+------+------+--------+-------------------+------------+
-    | 0xA5 | 0x5A | type | length | payload (length)  | CRC16 (BE) |
-    +------+------+------+--------+-------------------+------------+
+    +------+------+------+--------+-------------------+-----------------------------+
+    | 0xA5 | 0x5A | type | length | payload (length)  | v2: CRC-32 (LE) / v1: CRC-16 (BE) |
+    +------+------+------+--------+-------------------+-----------------------------+
 
-The CRC is CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no reflection,
-no final XOR; check value ``crc16(b"123456789") == 0x29B1``) over ``type``, ``length`` and
-the payload. It detects every error burst of at most 16 bits, so a frame with one flipped
-byte (or two adjacent ones) can never pass.
+Version 2 (the firmware's, types ``0x81``-``0x83``) ends with the CRC-32 of zlib / IEEE 802.3
+(polynomial 0x04C11DB7 reflected, initial value and final XOR 0xFFFFFFFF; check value
+``crc32(b"123456789") == 0xCBF43926``) over ``type``, ``length`` and the payload, little-endian.
+A damaged frame passes it with probability 2⁻³² (CRC-16: 2⁻¹⁶), and every burst of at most
+32 bits is detected. Version 1 (types ``0x01``-``0x03``, CRC-16/CCITT-FALSE big-endian, check
+value ``0x29B1``) is still read. The payloads are the same in both versions.
 
 This module is shared by the firmware emulation tests, the simulator and the parser: the
 simulator sends exactly the bytes that the firmware sends.
@@ -17,7 +19,9 @@ simulator sends exactly the bytes that the firmware sends.
 
 from __future__ import annotations
 
+import binascii
 import struct
+import zlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,19 +33,24 @@ __all__ = [
     "FLAG_HAS_MAG",
     "PAYLOAD_LENGTHS",
     "PROTOCOL_VERSION",
+    "STATUS_DEVICE_BITS",
     "STATUS_IMU_I2C_ERROR",
+    "STATUS_MAG_ABSENT",
     "STATUS_MAG_I2C_ERROR",
+    "STATUS_MAG_INVALID",
     "STATUS_MAG_NEW",
     "STATUS_MAG_OVERFLOW",
     "SYNC",
     "TYPE_HELLO",
     "TYPE_SAMPLE",
     "TYPE_STATS",
+    "TYPE_V2",
     "Hello",
     "RawSample",
     "Stats",
     "chip_name",
     "crc16_ccitt_false",
+    "crc32",
     "encode_frame",
     "encode_hello",
     "encode_sample",
@@ -51,15 +60,20 @@ __all__ = [
 
 #: The two sync bytes that start every frame.
 SYNC = b"\xa5\x5a"
-#: Frame types.
+#: Frame types (the payload kind; on the wire, version 2 sets bit 7: 0x81, 0x82, 0x83).
 TYPE_HELLO = 0x01
 TYPE_SAMPLE = 0x02
 TYPE_STATS = 0x03
-#: Version of the protocol (first byte of the hello payload).
-PROTOCOL_VERSION = 1
-#: Bytes before the payload (sync, type, length) and after it (CRC).
+#: Bit 7 of the type byte: a version-2 frame (CRC-32) rather than version 1 (CRC-16).
+TYPE_V2 = 0x80
+#: Version of the protocol the encoders write (first byte of the hello payload).
+PROTOCOL_VERSION = 2
+#: Bytes before the payload (sync, type, length).
 HEADER_BYTES = 4
-CRC_BYTES = 2
+#: Bytes of the CRC after the payload, by protocol version.
+CRC_BYTES_V1 = 2
+CRC_BYTES_V2 = 4
+CRC_BYTES = CRC_BYTES_V1
 
 #: Hello payload: version, WHO_AM_I, MPU I2C address, AK8963 WIA, flags, ASA x/y/z,
 #: GYRO FS_SEL, ACCEL AFS_SEL, DLPF_CFG, SMPLRT_DIV, AK8963 CNTL1, reserved,
@@ -71,11 +85,15 @@ SAMPLE_STRUCT = struct.Struct("<HI3hh3h3hB")
 #: Stats payload: I2C errors (u32), I2C timeouts with bus reset (u32), data-ready misses (u32).
 STATS_STRUCT = struct.Struct("<III")
 
-#: Payload length of each known frame type (a header with another length is a false sync).
+#: Payload length of each known wire type, both versions (another length is a false sync).
 PAYLOAD_LENGTHS = {
-    TYPE_HELLO: HELLO_STRUCT.size,
-    TYPE_SAMPLE: SAMPLE_STRUCT.size,
-    TYPE_STATS: STATS_STRUCT.size,
+    kind | version_bit: size
+    for kind, size in (
+        (TYPE_HELLO, HELLO_STRUCT.size),
+        (TYPE_SAMPLE, SAMPLE_STRUCT.size),
+        (TYPE_STATS, STATS_STRUCT.size),
+    )
+    for version_bit in (0, TYPE_V2)
 }
 
 #: Hello flags.
@@ -87,37 +105,47 @@ STATUS_MAG_NEW = 0x01  # the mag fields hold a new AK8963 measurement (ST1 DRDY 
 STATUS_MAG_OVERFLOW = 0x02  # ST2 HOFL: magnetic sensor overflow, mag values invalid
 STATUS_IMU_I2C_ERROR = 0x04  # the accel/gyro burst read failed: counts are not a measurement
 STATUS_MAG_I2C_ERROR = 0x08  # the AK8963 read failed: mag fields repeat the last good value
+#: Status bits a device may set; a frame with any other bit set is not believed.
+STATUS_DEVICE_BITS = 0x0F
+#: Set by the host (never on the wire, beyond the status byte): the sample has no
+#: magnetometer reading (the device came back without one after a reset); mag fields are 0.
+STATUS_MAG_ABSENT = 0x100
+#: A sample whose status has one of these bits carries no valid magnetometer reading.
+STATUS_MAG_INVALID = STATUS_MAG_OVERFLOW | STATUS_MAG_ABSENT
 
 #: AK8963 CNTL1 value for 16-bit output, continuous measurement mode 2 (100 Hz).
 AK8963_CNTL1_CONT2_16BIT = 0x16
 #: AK8963 WIA (device ID) register content.
 AK8963_WIA = 0x48
 
-_CRC_TABLE = []
-for _byte in range(256):
-    _c = _byte << 8
-    for _ in range(8):
-        _c = ((_c << 1) ^ 0x1021) if _c & 0x8000 else (_c << 1)
-    _CRC_TABLE.append(_c & 0xFFFF)
-del _byte, _c
-
 
 def crc16_ccitt_false(data: bytes | bytearray | memoryview, crc: int = 0xFFFF) -> int:
     """CRC-16/CCITT-FALSE of ``data`` (poly 0x1021, init 0xFFFF, MSB first, no final XOR)."""
-    table = _CRC_TABLE
-    for b in bytes(data):
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ b]
-    return crc
+    return binascii.crc_hqx(data, crc)
 
 
-def encode_frame(frame_type: int, payload: bytes) -> bytes:
-    """One frame: sync, type, length, payload, CRC-16/CCITT-FALSE (big-endian)."""
-    if not 0 <= frame_type <= 255:
-        raise ValueError(f"frame type must be a byte; got {frame_type}")
+def crc32(data: bytes | bytearray | memoryview) -> int:
+    """CRC-32 of zlib / IEEE 802.3 (reflected poly 0xEDB88320, init and final XOR 0xFFFFFFFF)."""
+    return zlib.crc32(data)
+
+
+def encode_frame(frame_type: int, payload: bytes, version: int = PROTOCOL_VERSION) -> bytes:
+    """One frame: sync, wire type, length, payload, CRC (v2: CRC-32 LE; v1: CRC-16 BE).
+
+    ``frame_type`` is the payload kind (``TYPE_*``, bit 7 clear); version 2 sets bit 7 of
+    the wire type.
+    """
+    if not 0 <= frame_type <= 0x7F:
+        raise ValueError(f"frame type must be in 0..127 (bit 7 is the version); got {frame_type}")
     if len(payload) > 255:
         raise ValueError(f"payload too long ({len(payload)} bytes; at most 255)")
-    body = bytes((frame_type, len(payload))) + payload
-    return SYNC + body + crc16_ccitt_false(body).to_bytes(2, "big")
+    if version == 2:
+        body = bytes((frame_type | TYPE_V2, len(payload))) + payload
+        return SYNC + body + crc32(body).to_bytes(4, "little")
+    if version == 1:
+        body = bytes((frame_type, len(payload))) + payload
+        return SYNC + body + crc16_ccitt_false(body).to_bytes(2, "big")
+    raise ValueError(f"protocol version must be 1 or 2; got {version!r}")
 
 
 def chip_name(who_am_i: int) -> str:
@@ -248,14 +276,14 @@ class Stats:
 
 
 def encode_hello(h: Hello) -> bytes:
-    """The hello frame of ``h``."""
+    """The hello frame of ``h``, in protocol version ``h.version``."""
     flags = (FLAG_HAS_MAG if h.has_mag else 0) | (FLAG_BOOT if h.boot else 0)
     payload = HELLO_STRUCT.pack(
         h.version, h.who_am_i, h.mpu_address, h.mag_wia, flags, *h.asa,
         h.gyro_fs_sel, h.accel_fs_sel, h.dlpf_cfg, h.smplrt_div, h.mag_cntl1, 0,
         h.rate_hz, h.firmware_version, h.wire_timeout_us, h.next_seq & 0xFFFF,
     )  # fmt: skip
-    return encode_frame(TYPE_HELLO, payload)
+    return encode_frame(TYPE_HELLO, payload, h.version)
 
 
 def decode_hello(payload: bytes) -> Hello:
@@ -277,6 +305,7 @@ def encode_sample(
     mag: ArrayLike | None = None,
     status: int = 0,
     temp: int = 0,
+    version: int = PROTOCOL_VERSION,
 ) -> bytes:
     """One sample frame; ``seq`` and ``t_us`` are taken modulo 2¹⁶ and 2³²."""
     a = [int(x) for x in np.asarray(acc).reshape(3)]
@@ -285,7 +314,7 @@ def encode_sample(
     payload = SAMPLE_STRUCT.pack(
         int(seq) & 0xFFFF, int(t_us) & 0xFFFFFFFF, *a, int(temp), *g, *m, int(status) & 0xFF
     )
-    return encode_frame(TYPE_SAMPLE, payload)
+    return encode_frame(TYPE_SAMPLE, payload, version)
 
 
 def encode_samples(
@@ -296,6 +325,7 @@ def encode_samples(
     mag: ArrayLike | None = None,
     status: ArrayLike | None = None,
     temp: ArrayLike | None = None,
+    version: int = PROTOCOL_VERSION,
 ) -> list[bytes]:
     """Frames of N samples (arrays of shape (N,), (N, 3)); one bytes object per frame."""
     seq_ = np.asarray(seq, dtype=np.int64).reshape(-1)
@@ -307,7 +337,8 @@ def encode_samples(
     st = np.zeros(n, np.int64) if status is None else np.asarray(status, np.int64).reshape(n)
     tp = np.zeros(n, np.int64) if temp is None else np.asarray(temp, np.int64).reshape(n)
     return [
-        encode_sample(seq_[k], t_[k], acc_[k], gyr_[k], mag_[k], st[k], tp[k]) for k in range(n)
+        encode_sample(seq_[k], t_[k], acc_[k], gyr_[k], mag_[k], st[k], tp[k], version)
+        for k in range(n)
     ]
 
 
@@ -327,12 +358,12 @@ def decode_sample_payload(payload: bytes, has_mag: bool) -> tuple[int, int, RawS
     return seq, t_us, sample
 
 
-def encode_stats(s: Stats) -> bytes:
+def encode_stats(s: Stats, version: int = PROTOCOL_VERSION) -> bytes:
     """The stats frame of ``s``."""
     payload = STATS_STRUCT.pack(
         s.i2c_errors & 0xFFFFFFFF, s.i2c_timeouts & 0xFFFFFFFF, s.data_ready_misses & 0xFFFFFFFF
     )
-    return encode_frame(TYPE_STATS, payload)
+    return encode_frame(TYPE_STATS, payload, version)
 
 
 def decode_stats(payload: bytes) -> Stats:

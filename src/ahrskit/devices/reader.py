@@ -4,10 +4,22 @@
 detects the stream format (ahrskit binary frames, or text lines of third-party sketches),
 waits for the hello frame to learn the chip, its ranges and the magnetometer's ASA, and
 converts counts to rad/s, m/s² and µT with :func:`ahrskit.sensors.counts_to_si`.
+
+In ``auto`` mode both parsers read every byte: the stream is binary as soon as the binary
+parser believes a frame, text only after ``_AUTO_TEXT_SAMPLES`` text samples with no binary
+frame (so a few leftover text lines or kilobytes of boot noise decide nothing), and it
+switches over when the other format takes over the stream later (a ``t``/``b`` command, a
+re-flashed board); the output time keeps increasing across a switch.
+
+A device reset mid-stream (a confirmed boot hello) is logged and counted in
+``device_resets``; the samples after it are converted with the new configuration. The
+magnetometer layout of the first block stays: samples of a device that came back without
+magnetometer get zero mag fields flagged ``STATUS_MAG_ABSENT``.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -15,17 +27,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ahrskit.devices.parser import FrameParser, ParserStats, TextLineParser
-from ahrskit.devices.protocol import STATUS_IMU_I2C_ERROR, Hello, RawSample
+from ahrskit.devices.parser import FrameParser, ParserStats
+from ahrskit.devices.protocol import STATUS_IMU_I2C_ERROR, STATUS_MAG_ABSENT, Hello, RawSample
+from ahrskit.devices.text_parser import TextLineParser
 
 __all__ = ["FORMATS", "DeviceReader", "SampleBlock"]
 
 #: Stream formats: auto-detected, the binary protocol, or text lines (CSV, i2cdevlib).
 FORMATS = ("auto", "binary", "text")
-#: Bytes after which an undecided "auto" stream is taken as text.
-_AUTO_DECIDE_BYTES = 4096
-#: Text samples that decide an "auto" stream as text.
-_AUTO_TEXT_SAMPLES = 3
+#: Text samples (with no binary frame among them) that decide an "auto" stream as text, or
+#: switch a binary stream to text.
+_AUTO_TEXT_SAMPLES = 10
+
+log = logging.getLogger("ahrskit.devices")
 
 
 @dataclass
@@ -97,15 +111,20 @@ class DeviceReader:
         self._clock = clock
         self._binary = FrameParser() if fmt in ("auto", "binary") else None
         self._text = TextLineParser() if fmt in ("auto", "text") else None
-        self._seen = 0
-        self._pending: list[RawSample] = []
-        self._text_candidates: list[RawSample] = []
+        self._pending: list[tuple[RawSample, str]] = []  # samples, and the parser of each
+        self._ready: list[SampleBlock] = []  # converted before a configuration change
+        self._text_run: list[RawSample] = []  # text samples since the last binary one
+        self._shift_us = {"binary": 0, "text": 0}  # keeps time increasing across switches
+        self._last_t_us: int | None = None
+        self._with_mag: bool | None = None  # mag layout of the output, fixed by the first block
         self._t0 = clock()
         self._last_request = -np.inf
         self.config = None
         self.hello: Hello | None = None
         self.i2c_error_samples = 0
         self.config_assumed = False
+        self.format_switches = 0
+        self.no_chip_reports = 0
         self.last_read_bytes = 0
         self._request_hello()
 
@@ -113,7 +132,7 @@ class DeviceReader:
     @property
     def stats(self) -> ParserStats:
         """Counters of the parser in use (the binary one while undecided)."""
-        parser = self._binary if self._binary is not None else self._text
+        parser = self._text if self.fmt == "text" else self._binary
         assert parser is not None
         return parser.stats
 
@@ -124,7 +143,9 @@ class DeviceReader:
 
     @property
     def has_mag(self) -> bool:
-        """Whether samples carry magnetometer data."""
+        """Whether samples carry magnetometer data (fixed by the first block)."""
+        if self._with_mag is not None:
+            return self._with_mag
         if self.config is not None:
             return self.config.has_mag and (self.hello is None or self.hello.has_mag)
         return self.fallback.has_mag
@@ -137,12 +158,12 @@ class DeviceReader:
 
     def finish(self) -> SampleBlock | None:
         """End of stream: the samples still buffered (with the fallback config if no hello)."""
-        if self._binary is not None:
-            self._route(self._binary.finish())
-        if self._text is not None:
-            samples = self._text.feed(b"\n", self._clock())
-            if self._binary is None:
-                self._pending.extend(samples)
+        binary = [] if self._binary is None else self._binary.finish()
+        text = [] if self._text is None else self._text.feed(b"\n", self._clock())
+        self._take(binary, text)
+        if self.fmt == "auto":  # never decided: the format that produced samples
+            if self._text is not None and not self._pending and self._text_run:
+                self._switch("text")
         if self._pending and self.config is None:
             self._assume_fallback()
         return self._convert()
@@ -153,6 +174,8 @@ class DeviceReader:
         d["i2c_error_samples"] = self.i2c_error_samples
         d["stream_format"] = self.fmt
         d["config_assumed"] = self.config_assumed
+        d["format_switches"] = self.format_switches
+        d["no_chip_reports"] = self.no_chip_reports
         dev = getattr(self._binary, "device_stats", None)
         if dev is not None:
             d["device"] = {
@@ -174,7 +197,7 @@ class DeviceReader:
     # -- internals ----------------------------------------------------------------------
     def _request_hello(self) -> None:
         now = self._clock()
-        if self._text is not None and self._binary is None:
+        if self._binary is None:
             return
         if now - self._last_request >= 1.0:
             self._last_request = now
@@ -186,8 +209,9 @@ class DeviceReader:
     def _process(self, data: bytes) -> SampleBlock | None:
         now = self._clock()
         if data:
-            self._seen += len(data)
-            self._parse(data, now)
+            binary = [] if self._binary is None else self._binary.feed(data)
+            text = [] if self._text is None else self._text.feed(data, now)
+            self._take(binary, text)
         if self.config is None:
             # text streams of third-party sketches have no hello: do not wait for one
             waited = now - self._t0 > self.hello_timeout_s
@@ -198,47 +222,60 @@ class DeviceReader:
                 return None
         return self._convert()
 
-    def _parse(self, data: bytes, now: float) -> None:
-        if self._binary is not None:
-            self._route(self._binary.feed(data))
-        if self._text is not None:
-            samples = self._text.feed(data, now)
-            if self._text.hello is not None and self.hello is None:
-                self._on_hello(self._text.hello)
-            if self._binary is None:
-                self._pending.extend(samples)
-            elif self.fmt == "auto":
-                self._text_candidates.extend(samples)
-        if self.fmt == "auto":
-            self._decide()
+    def _take(self, binary: list, text: list[RawSample]) -> None:
+        """Route the items of both parsers by the stream format, deciding / switching it."""
+        if self._text is not None and self._text.hello is not None and self.hello is None:
+            self._on_hello(self._text.hello)
+        binary_seen = any(isinstance(i, RawSample | Hello) for i in binary)
+        if self.fmt == "text":
+            if binary_seen:
+                self._switch("binary")
+            else:
+                self._pending += [(s, "text") for s in text]
+                return
+        if binary_seen:
+            self._text_run = []
+            if self.fmt == "auto":
+                self.fmt = "binary"
+        self._route(binary)
+        self._text_run += text
+        if self._text is not None and len(self._text_run) >= _AUTO_TEXT_SAMPLES:
+            self._switch("text")
+
+    def _switch(self, fmt: str) -> None:
+        """The stream is (now) in format ``fmt``."""
+        if self.fmt != "auto":
+            self.format_switches += 1
+            log.warning("the stream switched from %s to %s", self.fmt, fmt)
+        self.fmt = fmt
+        if fmt == "text":
+            self._pending += [(s, "text") for s in self._text_run]
+        self._text_run = []
 
     def _route(self, items) -> None:
         for item in items:
             if isinstance(item, RawSample):
-                self._pending.append(item)
+                self._pending.append((item, "binary"))
             elif isinstance(item, Hello):
                 self._on_hello(item)
 
-    def _decide(self) -> None:
-        assert self._binary is not None and self._text is not None
-        binary_seen = self._binary.stats.received + self._binary.stats.hello_frames
-        if binary_seen:
-            self.fmt, self._text, self._text_candidates = "binary", None, []
-        elif (
-            len(self._text_candidates) >= _AUTO_TEXT_SAMPLES
-            or self._seen > _AUTO_DECIDE_BYTES
-        ):
-            self.fmt, self._binary = "text", None
-            self._pending, self._text_candidates = self._text_candidates, []
-
     def _on_hello(self, hello: Hello) -> None:
         if hello.who_am_i == 0:
-            raise ValueError(
-                "the board found no MPU6050/MPU9250 on its I2C bus (no answer at 0x68/0x69): "
-                "check SDA/SCL, VCC, GND and AD0 wiring (see the README, section Wiring)"
-            )
+            if self._with_mag is None and not self._pending:
+                raise ValueError(
+                    "the board found no MPU6050/MPU9250 on its I2C bus (no answer at 0x68/0x69):"
+                    " check SDA/SCL, VCC, GND and AD0 wiring (see the README, section Wiring)"
+                )
+            self.no_chip_reports += 1
+            log.warning("the board reports no MPU on its I2C bus (WHO_AM_I 0); waiting for it")
+            return
+        new = hello.device_config()
+        if self.config is not None and self._pending:
+            self._ready += self._blocks()  # samples before the hello: the old configuration
+        if self.hello is not None and new != self.config:
+            log.warning("device reset: new configuration %s", new.to_dict())
         self.hello = hello
-        self.config = hello.device_config()
+        self.config = new
         self.config_assumed = False
 
     def _assume_fallback(self) -> None:
@@ -246,23 +283,65 @@ class DeviceReader:
         self.config_assumed = True
 
     def _convert(self) -> SampleBlock | None:
+        blocks, self._ready = self._ready + self._blocks(), []
+        if not blocks:
+            return None
+        if len(blocks) == 1:
+            return blocks[0]
+        mag = None if blocks[0].mag is None else np.concatenate([b.mag for b in blocks])
+        return SampleBlock(
+            t_s=np.concatenate([b.t_s for b in blocks]),
+            gyr=np.concatenate([b.gyr for b in blocks]),
+            acc=np.concatenate([b.acc for b in blocks]),
+            mag=mag,
+            seq=np.concatenate([b.seq for b in blocks]),
+            status=np.concatenate([b.status for b in blocks]),
+        )
+
+    def _blocks(self) -> list[SampleBlock]:
+        """The pending samples in SI units with the current configuration."""
         from ahrskit.sensors import counts_to_si
 
-        samples, self._pending = self._pending, []
-        good = [s for s in samples if not s.status & STATUS_IMU_I2C_ERROR]
-        self.i2c_error_samples += len(samples) - len(good)
+        pending, self._pending = self._pending, []
+        good = [(s, src) for s, src in pending if not s.status & STATUS_IMU_I2C_ERROR]
+        self.i2c_error_samples += len(pending) - len(good)
         if not good:
-            return None
-        acc = np.array([s.acc for s in good], dtype=np.float64)
-        gyr = np.array([s.gyr for s in good], dtype=np.float64)
-        with_mag = self.has_mag and good[0].mag is not None
-        mag = np.array([s.mag for s in good], dtype=np.float64) if with_mag else None
-        si = counts_to_si(self.config, gyr, acc, mag)
-        return SampleBlock(
-            t_s=np.array([s.t_us for s in good], dtype=np.float64) * 1e-6,
-            gyr=si.gyr,
-            acc=si.acc,
-            mag=si.mag,
-            seq=np.array([s.seq for s in good], dtype=np.int64),
-            status=np.array([s.status for s in good], dtype=np.int64),
-        )
+            return []
+        cfg = self.config
+        acc = np.array([s.acc for s, _ in good], dtype=np.float64)
+        gyr = np.array([s.gyr for s, _ in good], dtype=np.float64)
+        status = np.array([s.status for s, _ in good], dtype=np.int64)
+        has = np.array([s.mag is not None for s, _ in good]) & bool(cfg.has_mag)
+        if self._with_mag is None:
+            self._with_mag = bool(has.any())
+        counts = np.array([s.mag if s.mag is not None else (0, 0, 0) for s, _ in good], float)
+        si = counts_to_si(cfg, gyr, acc, counts if cfg.has_mag else None)
+        mag = None
+        if self._with_mag:
+            mag = (
+                np.zeros((len(good), 3)) if si.mag is None else np.where(has[:, None], si.mag, 0.0)
+            )
+            status[~has] |= STATUS_MAG_ABSENT
+        return [
+            SampleBlock(
+                t_s=self._times_us([(s.t_us, src) for s, src in good]) * 1e-6,
+                gyr=si.gyr,
+                acc=si.acc,
+                mag=mag,
+                seq=np.array([s.seq for s, _ in good], dtype=np.int64),
+                status=status,
+            )
+        ]
+
+    def _times_us(self, stamps: list[tuple[int, str]]) -> np.ndarray:
+        """Sample times, µs, shifted where a format switch would make time go back."""
+        out = np.empty(len(stamps), dtype=np.float64)
+        step = round(1e6 / self.rate_hz) if self.rate_hz else 1
+        for k, (t_us, src) in enumerate(stamps):
+            t = t_us + self._shift_us[src]
+            if self._last_t_us is not None and t <= self._last_t_us:
+                self._shift_us[src] += self._last_t_us + step - t
+                t = self._last_t_us + step
+            out[k] = t
+            self._last_t_us = t
+        return out
