@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import shutil
 import subprocess
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -75,10 +76,16 @@ def test_mpu9250_frames_decode_with_the_emulated_counts(firmware):
     assert (hello.gyro_range_dps, hello.accel_range_g, hello.rate_hz) == (500, 4, 100)
     assert (hello.dlpf_cfg, hello.smplrt_div, hello.mag_cntl1) == (3, 9, 0x16)
     assert hello.wire_timeout_us == 25000 and hello.mpu_address == 0x68
+    # protocol version 2: type bit 7 set, CRC-32 little-endian over type, length, payload
+    assert hello.version == 2 and data[2] == 0x81
+    first_sample = data.index(b"\xa5\x5a\x82\x1b")
+    frame = data[first_sample : first_sample + 4 + 27 + 4]
+    assert int.from_bytes(frame[-4:], "little") == zlib.crc32(frame[2:-4])
     s = [i for i in items if isinstance(i, RawSample)]
     assert len(s) >= 55
     st = parser.stats
     assert st.crc_errors == 0 and st.garbage_bytes == 0 and st.dropped == 0
+    assert st.implausible == 0 and st.rejected_hellos == 0
     assert [x.seq for x in s] == list(range(len(s)))
     # registers of emulated sample k: acc (100+k, -200-k, 8192), temp 1000+k,
     # gyro (3k-50, 7-2k, k); the firmware reads every sample once

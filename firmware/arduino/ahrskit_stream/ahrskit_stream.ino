@@ -2,7 +2,7 @@
 //
 // Board: Arduino Nano / Uno (ATmega328P) or any Arduino core with Wire.
 // Wiring (docs/devices.md): SDA A4, SCL A5, VCC 5V or 3.3V (per breakout), GND, AD0 -> GND.
-// Protocol: docs/protocol.md (frames: A5 5A type length payload CRC-16/CCITT-FALSE).
+// Protocol: docs/protocol.md, version 2 (frames: A5 5A type|0x80 length payload CRC-32 LE).
 //
 // At start: configure the chip (ranges, DLPF, SMPLRT_DIV), reach the AK8963 through the
 // MPU's I2C bypass (INT_PIN_CFG 0x37 BYPASS_EN), read its fuse-ROM ASA, put it in 16-bit
@@ -41,15 +41,15 @@
 #define AHRSKIT_I2C_HZ 400000UL
 #endif
 #define AHRSKIT_WIRE_TIMEOUT_US 25000UL
-#define AHRSKIT_FIRMWARE_VERSION 1
-#define AHRSKIT_PROTOCOL_VERSION 1
+#define AHRSKIT_FIRMWARE_VERSION 2
+#define AHRSKIT_PROTOCOL_VERSION 2
 
 // ---- protocol -----------------------------------------------------------------------------
 #define SYNC0 0xA5
 #define SYNC1 0x5A
-#define TYPE_HELLO 0x01
-#define TYPE_SAMPLE 0x02
-#define TYPE_STATS 0x03
+#define TYPE_HELLO 0x81  // 0x80: a version-2 frame (CRC-32); 0x01..0x03 were version 1
+#define TYPE_SAMPLE 0x82
+#define TYPE_STATS 0x83
 #define HELLO_LEN 22
 #define SAMPLE_LEN 27
 #define STATS_LEN 12
@@ -108,25 +108,28 @@ static uint32_t lastProbeUs = 0;
 static bool textMode = AHRSKIT_TEXT_MODE;
 static const uint32_t periodUs = 1000000UL / (1000UL / (1UL + AHRSKIT_SMPLRT_DIV));
 
-// ---- CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor ----------
-static uint16_t crc16Update(uint16_t crc, uint8_t b) {
-  crc ^= (uint16_t)b << 8;
+// ---- CRC-32 (zlib / IEEE 802.3): reflected poly 0xEDB88320, init and final xor 0xFFFFFFFF --
+// Bitwise (no 1 kB table in the Nano's 2 kB RAM): 35 bytes x 8 steps per frame, ~0.3 ms.
+static uint32_t crc32Update(uint32_t crc, uint8_t b) {
+  crc ^= b;
   for (uint8_t i = 0; i < 8; i++) {
-    crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+    crc = (crc & 1UL) ? (crc >> 1) ^ 0xEDB88320UL : (crc >> 1);
   }
   return crc;
 }
 
 static void sendFrame(uint8_t type, const uint8_t *payload, uint8_t len) {
   uint8_t header[4] = {SYNC0, SYNC1, type, len};
-  uint16_t crc = 0xFFFF;
-  crc = crc16Update(crc, type);
-  crc = crc16Update(crc, len);
-  for (uint8_t i = 0; i < len; i++) crc = crc16Update(crc, payload[i]);
-  uint8_t tail[2] = {(uint8_t)(crc >> 8), (uint8_t)(crc & 0xFF)};  // CRC big-endian
+  uint32_t crc = 0xFFFFFFFFUL;
+  crc = crc32Update(crc, type);
+  crc = crc32Update(crc, len);
+  for (uint8_t i = 0; i < len; i++) crc = crc32Update(crc, payload[i]);
+  crc ^= 0xFFFFFFFFUL;
+  uint8_t tail[4];
+  for (uint8_t i = 0; i < 4; i++) tail[i] = (uint8_t)(crc >> (8 * i));  // CRC little-endian
   Serial.write(header, 4);
   Serial.write(payload, len);
-  Serial.write(tail, 2);
+  Serial.write(tail, 4);
 }
 
 static void putU16(uint8_t *p, uint16_t v) {  // little-endian

@@ -1,8 +1,10 @@
 """Live devices: the serial protocol, streaming parsers, sources, simulator, I2C driver.
 
-* :mod:`~ahrskit.devices.protocol` — frames and CRC-16/CCITT-FALSE (``docs/protocol.md``);
+* :mod:`~ahrskit.devices.protocol` — frames, CRC-32 (v2) / CRC-16 (v1) (``docs/protocol.md``);
+* :mod:`~ahrskit.devices.plausibility` — :class:`StreamGate`: which CRC-valid frames are believed;
 * :mod:`~ahrskit.devices.parser` — :class:`FrameParser` (binary) and :class:`TextLineParser`
-  (CSV of raw counts, i2cdevlib ``a/g:`` lines), both streaming and counting every problem;
+  (:mod:`~ahrskit.devices.text_parser`: CSV of raw counts, i2cdevlib ``a/g:`` lines), both
+  streaming and counting every problem;
 * :mod:`~ahrskit.devices.reader` — :class:`DeviceReader`: source → SI sample blocks;
 * :mod:`~ahrskit.devices.sources` — :class:`SerialSource` (pyserial), :class:`I2CSource`;
 * :mod:`~ahrskit.devices.driver` — :class:`Mpu9250Driver`, the firmware's logic over smbus2;

@@ -5,8 +5,8 @@ sample frame, independently: with probability ``garbage`` a run of 1–32 random
 before it (half of the runs carry a planted sync pattern ``A5 5A`` to exercise the
 parser's resynchronisation); then with probability ``drop`` the frame is not sent; otherwise
 with probability ``corrupt`` one byte, or two adjacent bytes, of its payload or CRC are
-XORed with a non-zero pattern — a burst of at most 16 bits, which CRC-16/CCITT-FALSE always
-detects, so a corrupted frame can never pass as valid.
+XORed with a non-zero pattern — a burst of at most 16 bits, which the CRC of either protocol
+version always detects, so a corrupted frame can never pass as valid.
 
 Injected garbage never contains a complete header of a known frame type (sync, type and
 the matching length): such runs are drawn again. So the parser's counters follow exactly::
