@@ -77,7 +77,8 @@ def test_a_binary_stream_that_switches_to_text_goes_on_with_increasing_time():
     binary = encode_hello(Hello()) + frames(50)
     text = b"".join(b"%d,%d,1,2,16384,4,5,6,300,1,-200,1\n" % (k, 40_000 + k * PERIOD_US)
                     for k in range(50, 80))  # fmt: skip
-    comment = b"# ahrskit who_am_i=113 mag_wia=72 asa=128,128,128 gyro_dps=500 accel_g=4 rate_hz=100"
+    comment = b"# ahrskit who_am_i=113 mag_wia=72 asa=128,128,128 gyro_dps=500 accel_g=4"
+    comment += b" rate_hz=100"
     header = comment + b"\nseq,t_us,ax,ay,az,gx,gy,gz,mx,my,mz,status\n"  # the 't' command
     reader = DeviceReader(Chunks(binary, header + text))
     out = read_all(reader)
