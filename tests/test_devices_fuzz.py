@@ -1,15 +1,19 @@
-"""Hypothesis fuzzing of the frame parser: it never crashes, and it never yields a sample that
-was not sent intact; with garbage and damaged frames in between, it still finds every intact
-frame and counts the gaps."""
+"""Fuzzing of the frame parser: it never crashes, and it never yields a sample that was not sent
+intact; with garbage, lost bytes, flipped bits and damaged frames in between, it still finds
+every intact frame and counts the gaps (hypothesis, and the byte-level fuzz of
+``ahrskit.devices.fuzz``)."""
 
 from __future__ import annotations
 
 import itertools
 
+import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ahrskit.devices import FrameParser
+from ahrskit.devices.fuzz import ByteFaults, fuzz_parser
 from ahrskit.devices.protocol import Hello, RawSample, encode_hello, encode_sample
 
 FUZZ = settings(
@@ -99,3 +103,37 @@ def test_frames_with_faults_yield_exactly_the_intact_samples(events, cuts):
     n_corrupt = sum(ev[0] == "corrupt" for ev in events)
     assert parser.stats.crc_errors >= n_corrupt
     assert parser.stats.received == len(intact)
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_byte_loss_bit_flips_and_garbage_invent_nothing(version):
+    """The benchmark's fuzz (benchmarks/fuzz_protocol.py runs 10⁷ frames) on a few thousand
+    frames with harsher faults: no invented sample, no time jump, ``dropped`` exact."""
+    r = fuzz_parser(4000, ByteFaults(loss=0.03, flip=0.01, garbage=0.01), seed=version, block=1500,
+                    version=version)  # fmt: skip
+    assert r.invented == 0 and r.time_jumps == 0 and r.missed == 0
+    assert r.dropped == r.dropped_truth > 1000
+    assert r.received == r.intact + r.recovered > 500
+    assert r.crc_errors > 1000 and r.device_resets == 0
+
+
+def test_the_gate_refuses_what_a_weak_crc_lets_through():
+    """CRC-16 passes one damaged frame in 65,536: frames damaged so that their CRC still
+    passes (random seq, time and values, the CRC recomputed) must never come out."""
+    rng = np.random.default_rng(4)
+    data = bytearray(encode_hello(Hello(version=1)))
+    sent = []
+    for k in range(600):
+        t = 1000 + 10_000 * k
+        if k % 7 == 3:  # a false frame in place of a lost one
+            seq, t = int(rng.integers(0, 65536)), int(rng.integers(0, 1 << 32))
+            data += encode_sample(seq, t, (1, 2, 3), (4, 5, 6), (7, 8, 9), 1, version=1)
+            continue
+        data += encode_sample(k, t, (k, 0, 0), (0, 0, 0), (0, 0, 0), 1, version=1)
+        sent.append(k)
+    parser = FrameParser()
+    got = [s for s in parser.feed(bytes(data)) + parser.finish() if isinstance(s, RawSample)]
+    assert [s.seq for s in got] == sent
+    assert [s.t_us for s in got] == [1000 + 10_000 * k for k in sent]
+    assert parser.stats.dropped == 600 - len(sent) and parser.stats.time_jumps == 0
+    assert parser.stats.implausible >= 80

@@ -90,7 +90,7 @@ def sample_problem(sample: RawSample, has_mag: bool | None) -> str | None:
         return None
     if has_mag is False and (any(mag) or sample.status & _MAG_STATUS):
         return "magnetometer data from a device without magnetometer"
-    if any(abs(v) > AK8963_MAX_COUNTS for v in mag):
+    if max(mag) > AK8963_MAX_COUNTS or min(mag) < -AK8963_MAX_COUNTS:
         return "magnetometer counts beyond the AK8963 range"
     return None
 
@@ -272,12 +272,10 @@ class StreamGate:
         self._t_us += dt_us
         self._last = sample
         out.dropped += missing
-        mag = sample.mag if self.hello is None or self.hello.has_mag else None
-        out.items.append(
-            RawSample(
-                sample.seq, self._t_us, sample.acc, sample.temp, sample.gyr, mag, sample.status
-            )
-        )
+        if self.hello is None or self.hello.has_mag:
+            out.items.append(sample._replace(t_us=self._t_us))
+        else:
+            out.items.append(sample._replace(t_us=self._t_us, mag=None))
 
 
 def _configuration(hello: Hello) -> Hello:

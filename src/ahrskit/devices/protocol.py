@@ -23,7 +23,7 @@ import binascii
 import struct
 import zlib
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -249,9 +249,8 @@ class Hello:
         }
 
 
-@dataclass(frozen=True)
-class RawSample:
-    """One decoded sample frame (raw counts).
+class RawSample(NamedTuple):
+    """One decoded sample frame (raw counts; a named tuple: cheap to make at 100 kHz).
 
     ``t_us`` is the device timestamp unwrapped past the 32-bit µs wrap by the parser
     (the frame carries it modulo 2³²). ``mag`` is None when the device has no magnetometer.
