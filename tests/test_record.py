@@ -264,3 +264,25 @@ def test_live_applies_a_calibration():
     assert np.allclose(quats, ref, atol=1e-12)
     plain = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0).quat
     assert not np.allclose(quats, plain, atol=1e-6)
+
+
+def test_record_simulate_stores_the_true_orientation_and_evaluate_uses_it(tmp_path, capsys):
+    """record --simulate → evaluate end to end: errors against the simulator's truth."""
+    import h5py
+
+    from ahrskit.cli import evaluate
+
+    spec = "drop=0.02,corrupt=0.02,garbage=0.02,seed=3"
+    _, counts, lost, _ = expected_stream(FaultSpec.parse(spec), 20.0)
+    kept = np.array([k for k in range(len(counts)) if k not in lost])
+    for name in ("run.csv", "run.h5"):
+        argv = ["record", "--simulate", "--seconds", "20", "--faults", spec, "--sim-speed", "50"]
+        assert cli(record, [*argv, "--out", str(tmp_path / name), "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["reference"] == "simulator truth"
+    rec = load(tmp_path / "run.csv")
+    assert np.array_equal(rec.quat_ref, counts.quat[kept])
+    with h5py.File(tmp_path / "run.h5") as h5:  # io's HDF5 reader: see docs/protocol.md
+        assert np.array_equal(h5["quat_ref"][()], counts.quat[kept])
+    assert cli(evaluate, ["evaluate", str(tmp_path / "run.csv"), "--method", "mekf", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["trials"]["run"]["mekf"]["total_deg"] < 3.0

@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_path(args.out, force=args.force)
     started = time.monotonic()
     writer = None
-    times: list[float] = []
+    times: list[np.ndarray] = []
     with stop_on_signals() as stop:
         session = session_from_args(args)
         try:
@@ -104,16 +104,19 @@ def run(args: argparse.Namespace) -> int:
                 writer.append(
                     block.t_s, block.gyr, block.acc, block.mag, seq=block.seq, status=block.status
                 )
-                if not times:
-                    times.append(float(block.t_s[0]))
-                times[1:] = [float(block.t_s[-1])]
+                times.append(block.t_s)
                 progress.update(writer.n_samples, session.reader.stats)
         finally:
             if writer is not None:
                 writer.close()
             session.close()
+    t_s = np.concatenate(times) if times else np.empty(0)
+    reference = session.true_orientation(t_s) if writer is not None else None
+    if reference is not None:
+        store_reference(args.out, reference)
     interrupted = stop.is_set()
-    summary = _summary(session, writer, times, interrupted, time.monotonic() - started, args.out)
+    summary = _summary(session, writer, t_s, interrupted, time.monotonic() - started, args.out)
+    summary["reference"] = "simulator truth" if reference is not None else None
     _print_summary(summary, args.json)
     return 0 if summary["samples_written"] > 0 else 1
 
@@ -160,10 +163,42 @@ def _open_writer(path, session):
     )
 
 
-def _summary(session, writer, times, interrupted, wall_s, out) -> dict[str, Any]:
+def store_reference(path: str | Path, quat: np.ndarray) -> None:
+    """Add the reference orientation ``quat`` (N, 4), sensor-to-ENU, to a closed recording.
+
+    HDF5: a dataset ``quat_ref`` (N, 4) beside the samples. CSV: columns ``quat_ref_w`` ..
+    ``quat_ref_z`` appended to every row, written to a temporary file that then replaces
+    the recording (a crash leaves the recording without the reference, never damaged).
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        import h5py
+
+        with h5py.File(path, "r+") as h5:
+            ds = h5.create_dataset("quat_ref", data=np.asarray(quat, np.float64))
+            ds.attrs["unit"] = "1"
+            ds.attrs["frame"] = "sensor-to-ENU, Hamilton [w, x, y, z]"
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    rows = iter(np.asarray(quat, np.float64))
+    with open(path, encoding="utf-8") as src, open(tmp, "w", encoding="utf-8") as dst:
+        header_seen = False
+        for line in src:
+            line = line.rstrip("\n")
+            if line.startswith("#") or not line:
+                dst.write(line + "\n")
+            elif not header_seen:
+                header_seen = True
+                dst.write(line + ",quat_ref_w,quat_ref_x,quat_ref_y,quat_ref_z\n")
+            else:
+                dst.write(line + "," + ",".join(repr(float(v)) for v in next(rows)) + "\n")
+    os.replace(tmp, path)
+
+
+def _summary(session, writer, t_s, interrupted, wall_s, out) -> dict[str, Any]:
     counters = session.summary()
     n = 0 if writer is None else writer.n_samples
-    span = times[-1] - times[0] if len(times) == 2 else 0.0
+    span = float(t_s[-1] - t_s[0]) if len(t_s) > 1 else 0.0
     summary: dict[str, Any] = {
         "received": counters["received"],
         "samples_written": n,

@@ -16,7 +16,13 @@ import numpy as np
 
 from ahrskit.devices.faults import FaultSpec
 from ahrskit.devices.reader import DeviceReader, SampleBlock
-from ahrskit.devices.simulator import CountBlock, SimulatedDevice, hello_for, simulated_counts
+from ahrskit.devices.simulator import (
+    BOOT_TIME_US,
+    CountBlock,
+    SimulatedDevice,
+    hello_for,
+    simulated_counts,
+)
 from ahrskit.devices.sources import DeviceDisconnected, I2CSource, SerialSource
 
 __all__ = [
@@ -97,6 +103,22 @@ class DeviceSession:
                     yield block
                 return
 
+    def true_orientation(self, t_s: np.ndarray) -> np.ndarray | None:
+        """The simulator's true orientation (N, 4) at device times ``t_s`` (s), or None.
+
+        Known for the random motion of ``--simulate`` (not for counts given by a caller);
+        sample k of the stream was sent at device time ``BOOT_TIME_US + k / rate``.
+        """
+        truth = self.extra.get("truth_quat")
+        if self.simulator is None or not truth:
+            return None
+        quat = np.concatenate(truth)
+        k = np.rint((np.asarray(t_s) * 1e6 - BOOT_TIME_US) * self.simulator.rate_hz / 1e6)
+        k = k.astype(np.int64)
+        if k.size and (k.min() < 0 or k.max() >= len(quat)):
+            return None  # a device reset (the simulator makes none) would break the mapping
+        return quat[k]
+
     def summary(self) -> dict[str, Any]:
         """The reader's counters, plus the injected faults of a simulation."""
         d = self.reader.summary()
@@ -170,15 +192,23 @@ def open_session(
 def _simulated_session(device, spec, seconds, fmt, speed, counts, idle) -> DeviceSession:
     rng = np.random.default_rng(spec.seed)
     cfg = simulated_config(device, rng)
-    if counts is None and idle is None:
+    truth: list[np.ndarray] = []  # true orientations of the random motion, in stream order
+    generated = counts is None and idle is None
+    if generated:
         if seconds is not None:
             counts = simulated_counts(cfg, seconds, SIM_RATE_HZ, rng)
+            truth.append(counts.quat)
         else:
 
             def idle(_n: int) -> CountBlock:
-                return simulated_counts(cfg, _IDLE_BLOCK_S, SIM_RATE_HZ, rng)
+                block = simulated_counts(cfg, _IDLE_BLOCK_S, SIM_RATE_HZ, rng)
+                truth.append(block.quat)
+                return block
 
-    return open_simulated_session(cfg, counts, idle=idle, faults=spec, speed=speed, fmt=fmt)
+    session = open_simulated_session(cfg, counts, idle=idle, faults=spec, speed=speed, fmt=fmt)
+    if generated:
+        session.extra["truth_quat"] = truth
+    return session
 
 
 def open_simulated_session(

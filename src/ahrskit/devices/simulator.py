@@ -50,6 +50,9 @@ class CountBlock:
         Status bytes (default: new mag sample on every sample with mag).
     temp : ndarray (N,) int or None
         TEMP_OUT counts.
+    quat : ndarray (N, 4) or None
+        True orientation of each sample (sensor-to-ENU, Hamilton ``[w, x, y, z]``) when
+        known; never sent, kept as the reference of a simulated recording.
     """
 
     acc: NDArray[np.int64]
@@ -57,6 +60,7 @@ class CountBlock:
     mag: NDArray[np.int64] | None = None
     status: NDArray[np.int64] | None = None
     temp: NDArray[np.int64] | None = None
+    quat: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(np.shape(self.acc)[0])
@@ -132,6 +136,7 @@ def simulated_counts(
         acc=np.asarray(cap.acc_counts[:n], np.int64),
         gyr=np.asarray(cap.gyr_counts[:n], np.int64),
         mag=mag,
+        quat=np.asarray(cap.quat[:n], np.float64),
     )
 
 
