@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 import pytest
 
@@ -53,16 +52,11 @@ def test_record_checks_the_output_folder_before_opening_the_device(tmp_path, cap
         record_sim(tmp_path / "run.txt")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_record_refuses_an_unwritable_folder(tmp_path):
-    folder = tmp_path / "ro"
-    folder.mkdir()
-    folder.chmod(0o500)
-    try:
-        with pytest.raises(ValueError, match="not writable"):
-            record_sim(folder / "run.h5")
-    finally:
-        folder.chmod(0o700)
+def test_record_refuses_an_unwritable_folder(tmp_path, monkeypatch):
+    # as root every folder is writable: let os.access answer as for a read-only folder
+    monkeypatch.setattr(record.os, "access", lambda path, mode: False)
+    with pytest.raises(ValueError, match="is not writable"):
+        record_sim(tmp_path / "run.h5")
 
 
 @pytest.mark.parametrize(
