@@ -155,3 +155,40 @@ def test_config_assumed_without_hello_uses_the_fallback():
     reader = DeviceReader(Chunks(frames(30)), fallback=device("MPU9250"), hello_timeout_s=0.0)
     out = read_all(reader)
     assert reader.config_assumed and len(out["seq"]) == 30
+
+
+class Ended(Chunks):
+    """Chunks, then the end of the stream (as a simulation that finished)."""
+
+    @property
+    def finished(self) -> bool:
+        return not self.chunks
+
+    def close(self) -> None:
+        pass
+
+
+def test_record_goes_on_through_a_reset_without_magnetometer(tmp_path, monkeypatch, capsys):
+    """The issue's probe: a reset (a hello without magnetometer) mid-recording ended
+    ``record`` and lost the rest of the stream."""
+    import json
+
+    from ahrskit.cli.main import main
+    from ahrskit.devices import session as session_module
+    from ahrskit.io import load
+
+    no_mag = Hello(who_am_i=0x70, mag_wia=0, has_mag=False)
+    source = Ended(
+        encode_hello(Hello()) + frames(100),
+        encode_hello(no_mag) + frames(100, mag=False),
+    )
+    fake = session_module.DeviceSession(DeviceReader(source), source)
+    monkeypatch.setattr(session_module, "session_from_args", lambda args: fake)
+    out = tmp_path / "reset.h5"
+    assert main(["record", "--port", "/dev/null", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["samples_written"] == 200 and summary["device_resets"] == 1
+    rec = load(out)
+    assert len(rec) == 200 and np.all(np.diff(rec.t_s) > 0)
+    absent = (rec.meta["status"] & STATUS_MAG_ABSENT) != 0
+    assert absent.sum() == 100 and np.all(rec.mag[absent] == 0)
