@@ -127,6 +127,7 @@ class FrameParser:
         self._buf = bytearray()
         self._gate = StreamGate(hello)
         self._lost = False
+        self._final = False
 
     @property
     def hello(self) -> Hello | None:
@@ -175,6 +176,14 @@ class FrameParser:
             else:
                 good = binascii.crc_hqx(body, 0xFFFF) == (buf[body_end] << 8 | buf[body_end + 1])
             body.release()
+            if good and not v2 and SYNC[0] in buf[end - 2 : end]:
+                if end == n and not self._final:
+                    break  # one more byte tells whether this frame ate the next one's sync
+                if self._ate_next_sync(end):
+                    self.stats.implausible += 1
+                    self._garbage(1)
+                    pos += 1
+                    continue
             if not good:
                 if expected is None:
                     self.stats.false_syncs += 1
@@ -198,6 +207,7 @@ class FrameParser:
         stalled header is dropped and the rest is scanned again. Held sample frames are
         believed only when at least two of them agree.
         """
+        self._final = True
         items = self.feed(b"")
         while self._buf:
             self.stats.false_syncs += 1
@@ -207,6 +217,19 @@ class FrameParser:
         out = Accepted()
         self._gate.finish(out)
         return items + self._account(out)
+
+    def _ate_next_sync(self, end: int) -> bool:
+        """A CRC-16 frame ending in ``A5 5A``, or in ``A5`` before a ``5A``, lost a byte.
+
+        A frame that lost one byte (two) passes CRC-16 once in 65,536 with the next frame's
+        sync byte (both) as its last CRC byte(s); the sequence number and time may survive
+        while the values behind the loss are shifted. A frame sent so is refused with them
+        (probability 2⁻¹⁶: counted in ``dropped``, never invented).
+        """
+        buf = self._buf
+        return buf[end - 2 : end] == SYNC or (
+            buf[end - 1] == SYNC[0] and end < len(buf) and buf[end] == SYNC[1]
+        )
 
     def _garbage(self, count: int) -> None:
         if count <= 0:
