@@ -5,6 +5,7 @@ every intact frame and counts the gaps (hypothesis, and the byte-level fuzz of
 
 from __future__ import annotations
 
+import binascii
 import itertools
 
 import numpy as np
@@ -137,3 +138,23 @@ def test_the_gate_refuses_what_a_weak_crc_lets_through():
     assert [s.t_us for s in got] == [1000 + 10_000 * k for k in sent]
     assert parser.stats.dropped == 600 - len(sent) and parser.stats.time_jumps == 0
     assert parser.stats.implausible >= 80
+
+
+def test_a_v1_frame_that_lost_a_byte_and_still_passes_its_crc_is_refused():
+    """A CRC-16 frame that lost a payload byte ends with the next frame's ``A5``: the one in
+    65,536 of them whose CRC then matches keeps its seq and time, with shifted values."""
+    before = [encode_sample(k, 1000 + 10_000 * k, (k, 0, 0), (0, 0, 0), (0, 0, 0), 1, version=1)
+              for k in range(3)]  # fmt: skip
+    after = [encode_sample(k, 1000 + 10_000 * k, (k, 0, 0), (0, 0, 0), (0, 0, 0), 1, version=1)
+             for k in range(4, 8)]  # fmt: skip
+    # acc (-32649, 123, 0) was found by a search over acc x and y: with the mag x low byte
+    # lost, frame 3's bytes and the next frame's A5 as last CRC byte pass CRC-16
+    frame = encode_sample(3, 31_000, (-32649, 123, 0), (0, 0, 0), (0, 0, 0), 1, version=1)
+    damaged = frame[:20] + frame[21:]
+    read_as = damaged + after[0][:1]
+    assert binascii.crc_hqx(read_as[2:-2], 0xFFFF) == int.from_bytes(read_as[-2:], "big")
+    parser = FrameParser()
+    data = encode_hello(Hello(version=1)) + b"".join(before) + damaged + b"".join(after)
+    got = [s for s in parser.feed(data) + parser.finish() if isinstance(s, RawSample)]
+    assert [s.seq for s in got] == [0, 1, 2, 4, 5, 6, 7]
+    assert parser.stats.implausible == 1 and parser.stats.dropped == 1
