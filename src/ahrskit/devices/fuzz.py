@@ -184,27 +184,39 @@ def fuzz_parser(
         got = [i for i in items if isinstance(i, RawSample)]
         tally.add(got, start, truth, intact[is_sample])
         if progress is not None:
-            progress(tally.result(start + n, parser))
+            progress(tally.result(start + n, parser, final=False))
     return tally.result(n_frames, parser)
 
 
 class _Tally:
-    """Running comparison of the parser's output with the frames sent."""
+    """Running comparison of the parser's output with the frames sent.
+
+    A frame may come out one block late (the parser holds bytes behind a false header with a
+    long length until its CRC can be checked), so outputs are matched against the current
+    and the previous block, and a block's intact frames count as missed only after the next.
+    """
 
     def __init__(self) -> None:
         self.parse_s = 0.0
         self.bytes_in = self.intact = self.invented = self.missed = self.recovered = 0
         self.jumps = self.received = 0
         self.last: tuple[int, int] | None = None  # (frame index, output t_us) of the last
+        self._prev: tuple[int, np.ndarray, np.ndarray] | None = None  # start, truth, expected
 
     def add(self, got: list[RawSample], start: int, truth: np.ndarray, intact: np.ndarray):
         t_out = np.array([s.t_us for s in got], dtype=np.int64)
         idx = (t_out - T0_US) // PERIOD_US  # the frame each output claims to be
         ok = _matches(got, idx - start, truth)
-        self.invented += int((~ok).sum())
         expected = start + np.flatnonzero(intact)
-        self.missed += int(np.setdiff1d(expected, idx[ok]).size)
+        if self._prev is not None:
+            p_start, p_truth, p_expected = self._prev
+            ok |= _matches(got, idx - p_start, p_truth)
+            expected = np.concatenate([p_expected, expected])
+        self.invented += int((~ok).sum())
         self.recovered += int(np.setdiff1d(idx[ok], expected).size)
+        left = np.setdiff1d(expected, idx[ok])
+        self.missed += int(np.sum(left < start))  # the previous block's: final now
+        self._prev = (start, truth, left[left >= start])
         self.intact += int(intact.sum())
         self.received += len(got)
         if got:
@@ -214,11 +226,16 @@ class _Tally:
             self.jumps += int(np.sum(steps != truth_steps))
             self.last = (int(idx[-1]), int(t_out[-1]))
 
-    def result(self, frames: int, parser: FrameParser) -> FuzzResult:
+    def missed_so_far(self) -> int:
+        """Missed frames, counting the last block's as final."""
+        return self.missed + (0 if self._prev is None else int(self._prev[2].size))
+
+    def result(self, frames: int, parser: FrameParser, final: bool = True) -> FuzzResult:
         st = parser.stats
+        missed = self.missed_so_far() if final else self.missed
         return FuzzResult(
             frames=frames, intact=self.intact, received=self.received, invented=self.invented,
-            missed=self.missed, recovered=self.recovered, time_jumps=self.jumps,
+            missed=missed, recovered=self.recovered, time_jumps=self.jumps,
             dropped=st.dropped,
             dropped_truth=0 if self.last is None else self.last[0] + 1 - self.received,
             crc_errors=st.crc_errors, implausible=st.implausible,
