@@ -94,8 +94,10 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     writer = None
     times: list[np.ndarray] = []
+    span = [np.nan, np.nan]  # first and last sample time, s
     with stop_on_signals() as stop:
         session = session_from_args(args)
+        simulated = session.simulator is not None
         try:
             progress = _Progress(enabled=not args.json and sys.stderr.isatty())
             for block in session.blocks(seconds=args.seconds, stop=stop.is_set):
@@ -104,18 +106,23 @@ def run(args: argparse.Namespace) -> int:
                 writer.append(
                     block.t_s, block.gyr, block.acc, block.mag, seq=block.seq, status=block.status
                 )
-                times.append(block.t_s)
+                if simulated or not times:  # the simulator's truth needs every time
+                    times.append(block.t_s)
+                span[1:] = [float(block.t_s[-1])]
                 progress.update(writer.n_samples, session.reader.stats)
         finally:
             if writer is not None:
                 writer.close()
             session.close()
-    t_s = np.concatenate(times) if times else np.empty(0)
-    reference = session.true_orientation(t_s) if writer is not None else None
-    if reference is not None:
-        store_reference(args.out, reference)
+    reference = None
+    if writer is not None and simulated:
+        reference = session.true_orientation(np.concatenate(times))
+        if reference is not None:
+            store_reference(args.out, reference)
+    if times:
+        span[0] = float(times[0][0])
     interrupted = stop.is_set()
-    summary = _summary(session, writer, t_s, interrupted, time.monotonic() - started, args.out)
+    summary = _summary(session, writer, span, interrupted, time.monotonic() - started, args.out)
     summary["reference"] = "simulator truth" if reference is not None else None
     _print_summary(summary, args.json)
     return 0 if summary["samples_written"] > 0 else 1
@@ -195,10 +202,10 @@ def store_reference(path: str | Path, quat: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-def _summary(session, writer, t_s, interrupted, wall_s, out) -> dict[str, Any]:
+def _summary(session, writer, times, interrupted, wall_s, out) -> dict[str, Any]:
     counters = session.summary()
     n = 0 if writer is None else writer.n_samples
-    span = float(t_s[-1] - t_s[0]) if len(t_s) > 1 else 0.0
+    span = times[1] - times[0] if n > 1 else 0.0
     summary: dict[str, Any] = {
         "received": counters["received"],
         "samples_written": n,
