@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
 import time
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     add_device_arguments(p)
     p.add_argument("--out", required=True, metavar="FILE", help="output recording (.h5/.csv)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out if it exists (it is replaced only once the first sample arrives)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run)
     return p
@@ -83,11 +90,14 @@ def run(args: argparse.Namespace) -> int:
     """Record; returns 0 when samples were written, 1 when none arrived."""
     from ahrskit.devices.session import session_from_args
 
+    check_output_path(args.out, force=args.force)
     started = time.monotonic()
     writer = None
-    times: list[float] = []
+    times: list[np.ndarray] = []
+    span = [np.nan, np.nan]  # first and last sample time, s
     with stop_on_signals() as stop:
         session = session_from_args(args)
+        simulated = session.simulator is not None
         try:
             progress = _Progress(enabled=not args.json and sys.stderr.isatty())
             for block in session.blocks(seconds=args.seconds, stop=stop.is_set):
@@ -96,18 +106,59 @@ def run(args: argparse.Namespace) -> int:
                 writer.append(
                     block.t_s, block.gyr, block.acc, block.mag, seq=block.seq, status=block.status
                 )
-                if not times:
-                    times.append(float(block.t_s[0]))
-                times[1:] = [float(block.t_s[-1])]
+                if simulated or not times:  # the simulator's truth needs every time
+                    times.append(block.t_s)
+                span[1:] = [float(block.t_s[-1])]
                 progress.update(writer.n_samples, session.reader.stats)
         finally:
             if writer is not None:
                 writer.close()
             session.close()
+    reference = None
+    if writer is not None and simulated:
+        reference = session.true_orientation(np.concatenate(times))
+        if reference is not None:
+            store_reference(args.out, reference)
+    if times:
+        span[0] = float(times[0][0])
     interrupted = stop.is_set()
-    summary = _summary(session, writer, times, interrupted, time.monotonic() - started, args.out)
+    summary = _summary(session, writer, span, interrupted, time.monotonic() - started, args.out)
+    summary["reference"] = "simulator truth" if reference is not None else None
     _print_summary(summary, args.json)
     return 0 if summary["samples_written"] > 0 else 1
+
+
+#: Suffixes ``record`` writes (the formats of :func:`ahrskit.io.writer.open_writer`).
+RECORDING_SUFFIXES = (".h5", ".hdf5", ".csv")
+
+
+def check_output_path(path: str | Path, *, force: bool) -> None:
+    """Refuse an output ``path`` that cannot or must not be written, before any work starts.
+
+    Raises ``ValueError`` naming the fix when the suffix is not a recording format, the
+    folder is missing or not writable, the path is a folder, or the file exists and
+    ``force`` is False.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in RECORDING_SUFFIXES:
+        raise ValueError(
+            f"--out {path}: unknown recording suffix {path.suffix!r}; use .h5, .hdf5 or .csv"
+        )
+    folder = path.parent
+    if not folder.is_dir():
+        raise ValueError(
+            f"--out {path}: the folder {folder} does not exist; create it first "
+            f"(mkdir -p {folder}) or choose another --out"
+        )
+    if path.is_dir():
+        raise ValueError(f"--out {path} is a folder; give a file name such as {path / 'run.h5'}")
+    if path.exists() and not force:
+        raise ValueError(
+            f"--out {path} exists; pass --force to replace it, or choose another --out"
+        )
+    target = path if path.exists() else folder
+    if not os.access(target, os.W_OK):
+        raise ValueError(f"--out {path}: {target} is not writable; choose another --out")
 
 
 def _open_writer(path, session):
@@ -119,10 +170,42 @@ def _open_writer(path, session):
     )
 
 
+def store_reference(path: str | Path, quat: np.ndarray) -> None:
+    """Add the reference orientation ``quat`` (N, 4), sensor-to-ENU, to a closed recording.
+
+    HDF5: a dataset ``quat_ref`` (N, 4) beside the samples. CSV: columns ``quat_ref_w`` ..
+    ``quat_ref_z`` appended to every row, written to a temporary file that then replaces
+    the recording (a crash leaves the recording without the reference, never damaged).
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        import h5py
+
+        with h5py.File(path, "r+") as h5:
+            ds = h5.create_dataset("quat_ref", data=np.asarray(quat, np.float64))
+            ds.attrs["unit"] = "1"
+            ds.attrs["frame"] = "sensor-to-ENU, Hamilton [w, x, y, z]"
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    rows = iter(np.asarray(quat, np.float64))
+    with open(path, encoding="utf-8") as src, open(tmp, "w", encoding="utf-8") as dst:
+        header_seen = False
+        for line in src:
+            line = line.rstrip("\n")
+            if line.startswith("#") or not line:
+                dst.write(line + "\n")
+            elif not header_seen:
+                header_seen = True
+                dst.write(line + ",quat_ref_w,quat_ref_x,quat_ref_y,quat_ref_z\n")
+            else:
+                dst.write(line + "," + ",".join(repr(float(v)) for v in next(rows)) + "\n")
+    os.replace(tmp, path)
+
+
 def _summary(session, writer, times, interrupted, wall_s, out) -> dict[str, Any]:
     counters = session.summary()
     n = 0 if writer is None else writer.n_samples
-    span = times[-1] - times[0] if len(times) == 2 else 0.0
+    span = times[1] - times[0] if n > 1 else 0.0
     summary: dict[str, Any] = {
         "received": counters["received"],
         "samples_written": n,
