@@ -9,8 +9,10 @@ Measurement model (sensor frame, per sample k):
     m_k &= S\,R_k^T (b_E + d_{E,k}) + h + d_{S,k} + n_{m,k}
 
 with :math:`R_k` the sensor-to-ENU rotation, :math:`b_g, b_a` constant biases,
-:math:`β_k` a gyro bias random walk (:math:`β_k = β_{k-1} + σ_β \sqrt{Δt}\,w_k`), and white
-noises :math:`n`. Then the readings are quantised as the chip does (rounded to counts, clipped
+:math:`β_k` a gyro bias random walk (:math:`β_k = β_{k-1} + σ_β \sqrt{Δt}\,w_k`, the rate
+random walk), and white noises :math:`n`. Optionally the gyro and accelerometer biases also
+carry a bias instability (flicker-like, a sum of Gauss-Markov processes) and the
+accelerometer bias a random walk (:mod:`ahrskit.sim.noise`, with their Allan deviations). Then the readings are quantised as the chip does (rounded to counts, clipped
 to int16 or to the AK8963 range), the field in the AK8963's own axes with its ASA applied.
 
 **Bandwidth assumption.** A noise density :math:`N` (unit/√Hz) is read as the intensity of
@@ -42,6 +44,7 @@ from ahrskit import quaternion
 from ahrskit.conventions import DEG, STANDARD_GRAVITY_M_S2
 from ahrskit.sensors import DeviceConfig, SiSamples, counts_to_si, device, si_to_counts
 from ahrskit.sim.field import MagDisturbance, MagneticField, disturbance_field
+from ahrskit.sim.noise import bias_instability, random_walk
 from ahrskit.sim.trajectory import Trajectory
 from ahrskit.validation import check_rate
 
@@ -104,6 +107,12 @@ class ImuErrors:
         Accelerometer scale-factor error per axis, fraction.
     mag_noise_ut : float
         Magnetometer white noise, µT rms per sample (per axis).
+    gyr_bias_instability_rad_s : float
+        Gyro bias instability coefficient B, rad/s (Allan floor ≈ 0.664 B).
+    acc_bias_instability_m_s2 : float
+        Accelerometer bias instability coefficient B, m/s².
+    acc_bias_rw_m_s2_sqrt_s : float
+        Accelerometer bias random walk, m/s²/√s.
     """
 
     gyr_noise_rad_s_sqrt_hz: float = 0.0
@@ -114,6 +123,9 @@ class ImuErrors:
     gyr_scale: tuple[float, float, float] = (0.0, 0.0, 0.0)
     acc_scale: tuple[float, float, float] = (0.0, 0.0, 0.0)
     mag_noise_ut: float = 0.0
+    gyr_bias_instability_rad_s: float = 0.0
+    acc_bias_instability_m_s2: float = 0.0
+    acc_bias_rw_m_s2_sqrt_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("gyr_bias_rad_s", "acc_bias_m_s2", "gyr_scale", "acc_scale"):
@@ -123,6 +135,9 @@ class ImuErrors:
             "acc_noise_m_s2_sqrt_hz",
             "gyr_bias_rw_rad_s_sqrt_s",
             "mag_noise_ut",
+            "gyr_bias_instability_rad_s",
+            "acc_bias_instability_m_s2",
+            "acc_bias_rw_m_s2_sqrt_s",
         ):
             value = float(getattr(self, name))
             if not (np.isfinite(value) and value >= 0.0):
@@ -203,7 +218,7 @@ class SimCapture(quaternion.EulerViews):
     quat : ndarray (N, 4)
         True orientation, sensor-to-ENU.
     gyr_bias_rad_s : ndarray (N, 3)
-        True gyro bias (constant + random walk), rad/s.
+        True gyro bias (constant + random walk + instability), rad/s.
     traj : Trajectory
         The motion simulated.
     field : MagneticField or None
@@ -212,6 +227,8 @@ class SimCapture(quaternion.EulerViews):
         The error model used.
     name : str
         Short description.
+    acc_bias_m_s2 : ndarray (N, 3) or None
+        True accelerometer bias (constant + random walk + instability), m/s².
     """
 
     cfg: DeviceConfig
@@ -228,6 +245,7 @@ class SimCapture(quaternion.EulerViews):
     errors: ImuErrors
     name: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    acc_bias_m_s2: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -286,7 +304,8 @@ def simulate_imu(
         a chip without magnetometer.
     rng : numpy.random.Generator
         Source of noise. Draw order: gyro noise, accel noise, gyro bias walk (if any),
-        mag noise (if any) — the same seed gives identical arrays.
+        mag noise (if any), then, each only if non-zero, accel bias walk, gyro bias
+        instability, accel bias instability — the same seed gives identical arrays.
     mag_disturbances : sequence of MagDisturbance
         Extra fields over time spans (earth- or sensor-fixed).
     mag_rate_hz : float, optional
@@ -311,16 +330,13 @@ def simulate_imu(
     acc_noise = rng.standard_normal((n, 3))
     bias = np.broadcast_to(np.asarray(errors.gyr_bias_rad_s), (n, 3)).copy()
     if errors.gyr_bias_rw_rad_s_sqrt_s > 0.0:
-        steps = (
-            rng.standard_normal((n, 3)) * errors.gyr_bias_rw_rad_s_sqrt_s / math.sqrt(traj.rate_hz)
-        )
-        steps[0] = 0.0
-        bias += np.cumsum(steps, axis=0)
+        bias += random_walk(n, traj.rate_hz, errors.gyr_bias_rw_rad_s_sqrt_s, rng)
+    mag_noise = None if field is None else rng.standard_normal((n, 3))
+    acc_bias = _drifting_biases(n, traj.rate_hz, errors, bias, rng)
     gyr = _gyro_reading(traj, errors, bias, gyr_noise)
-    acc = _accel_reading(traj, errors, acc_noise)
+    acc = _accel_reading(traj, errors, acc_noise, acc_bias)
     mag = None
     if field is not None:
-        mag_noise = rng.standard_normal((n, 3))
         mag = _mag_reading(traj, field, errors, mag_disturbances, mag_noise)
         if mag_rate_hz is not None:
             mag = _sample_and_hold(mag, traj.t_s, check_rate(mag_rate_hz))
@@ -339,7 +355,20 @@ def simulate_imu(
         field=field,
         errors=errors,
         name=traj.name if name is None else name,
+        acc_bias_m_s2=acc_bias,
     )
+
+
+def _drifting_biases(n, rate_hz, errors: ImuErrors, gyr_bias, rng) -> NDArray[np.float64]:
+    """Add the gyro bias instability to ``gyr_bias`` in place; the accel bias (n, 3)."""
+    acc_bias = np.broadcast_to(np.asarray(errors.acc_bias_m_s2), (n, 3)).copy()
+    if errors.acc_bias_rw_m_s2_sqrt_s > 0.0:
+        acc_bias += random_walk(n, rate_hz, errors.acc_bias_rw_m_s2_sqrt_s, rng)
+    if errors.gyr_bias_instability_rad_s > 0.0:
+        gyr_bias += bias_instability(n, rate_hz, errors.gyr_bias_instability_rad_s, rng)
+    if errors.acc_bias_instability_m_s2 > 0.0:
+        acc_bias += bias_instability(n, rate_hz, errors.acc_bias_instability_m_s2, rng)
+    return acc_bias
 
 
 def _gyro_reading(traj: Trajectory, errors: ImuErrors, bias, unit_noise) -> NDArray[np.float64]:
@@ -354,10 +383,10 @@ def specific_force(traj: Trajectory) -> NDArray[np.float64]:
     return quaternion.rotate(quaternion.conjugate(traj.quat), up)
 
 
-def _accel_reading(traj: Trajectory, errors: ImuErrors, unit_noise) -> NDArray[np.float64]:
+def _accel_reading(traj: Trajectory, errors: ImuErrors, unit_noise, bias) -> NDArray[np.float64]:
     sigma = white_noise_std(errors.acc_noise_m_s2_sqrt_hz, traj.rate_hz)
     scale = 1.0 + np.asarray(errors.acc_scale)
-    return specific_force(traj) * scale + np.asarray(errors.acc_bias_m_s2) + sigma * unit_noise
+    return specific_force(traj) * scale + bias + sigma * unit_noise
 
 
 def _mag_reading(traj, field, errors, disturbances, unit_noise) -> NDArray[np.float64]:

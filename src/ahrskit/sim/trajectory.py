@@ -469,13 +469,17 @@ def random_motion(
     if not (duration_s > 0.0 and max_rate_rad_s > 0.0 and bandwidth_hz > 0.0 and n_terms >= 1):
         raise ValueError("duration_s, max_rate_rad_s, bandwidth_hz and n_terms must be positive")
     t = time_grid(duration_s, rate_hz)
-    peaks = (
-        np.array([200.0, 120.0, 180.0])
-        if full_range
-        else np.array([max_tilt_deg, max_tilt_deg, 180.0])
-    )
-    peaks *= DEG
-    center = np.array([0.0, 0.0, rng.uniform(-math.pi, math.pi)])
+    if not (math.isfinite(yaw_swing_deg) and yaw_swing_deg >= 0.0):
+        raise ValueError(f"yaw_swing_deg must be finite and ≥ 0; got {yaw_swing_deg!r}")
+    tilt = (200.0, 120.0) if full_range else (max_tilt_deg, max_tilt_deg)
+    peaks = np.array([*tilt, yaw_swing_deg]) * DEG
+    if start_yaw_deg is None:
+        start_yaw = rng.uniform(-math.pi, math.pi)
+    elif math.isfinite(start_yaw_deg):
+        start_yaw = float(start_yaw_deg) * DEG
+    else:
+        raise ValueError(f"start_yaw_deg must be finite or None; got {start_yaw_deg!r}")
+    center = np.array([0.0, 0.0, start_yaw])
     terms = [
         (
             rng.uniform(bandwidth_hz / 10.0, bandwidth_hz, n_terms),
