@@ -23,10 +23,12 @@ from ahrskit.calibration.accelerometer import (
     fit_accelerometer,
     fit_accelerometer_poses,
 )
+from ahrskit.calibration.allan import AllanResult, allan
 from ahrskit.calibration.ellipsoid import EllipsoidFit, fit_ellipsoid
 from ahrskit.calibration.gyroscope import GyroCalibration, fit_gyro_bias
 from ahrskit.calibration.imu import ImuCalibration, as_calibration
 from ahrskit.calibration.magnetometer import MagCalibration, assess_magnetometer, fit_magnetometer
+from ahrskit.calibration.noise_model import NoiseFigure, NoiseModel, fit_noise_model
 from ahrskit.calibration.paper import (
     CaptureLimits,
     accel_offset,
@@ -48,6 +50,7 @@ from ahrskit.calibration.still import StillLimits, detect_still
 
 __all__ = [
     "AccelCalibration",
+    "AllanResult",
     "CaptureLimits",
     "CaptureWarning",
     "EllipsoidFit",
@@ -55,11 +58,14 @@ __all__ = [
     "ImuCalibration",
     "MagCalibration",
     "MagLimits",
+    "NoiseFigure",
+    "NoiseModel",
     "QualityReport",
     "StillLimits",
     "StillPose",
     "UnfitCaptureError",
     "accel_offset",
+    "allan",
     "as_calibration",
     "assess_magnetometer",
     "calibrate_paper",
@@ -73,6 +79,7 @@ __all__ = [
     "fit_ellipsoid",
     "fit_gyro_bias",
     "fit_magnetometer",
+    "fit_noise_model",
     "gyro_offset",
     "plot_coverage",
     "plot_magnetometer",

@@ -17,7 +17,12 @@ overlapping estimates at neighbouring octaves, :math:`ρ^{|\log_2 τ_i/τ_j|}` w
 :data:`OCTAVE_CORRELATION`, in the weight matrix (generalised least squares). The
 covariance of :math:`c` is :math:`(A^T W A)^{-1}`; a figure :math:`\sqrt{c}` has the
 uncertainty :math:`σ_c / (2\sqrt{c})` and the interval :math:`[\sqrt{c - zσ_c},
-\sqrt{c + zσ_c}]`. A term whose lower bound is 0 is *not visible* in the recording.
+\sqrt{c + zσ_c}]`. A term whose lower bound is 0 is *not visible* in the recording. The
+covariance includes :data:`MODEL_TOLERANCE`, is scaled by :math:`χ^2/\mathrm{dof}` when
+that exceeds 1, and by :data:`UNCERTAINTY_SCALE`². Quantisation is fitted only where
+visible: when σ falls faster than :math:`τ^{-3/4}` over the first octave (a rate-output
+MEMS sensor rounds the *rate*, which adds white rate noise, not the −1 slope of an angle
+quantiser).
 
 The fit's residual is reported as :math:`χ^2/\mathrm{dof}` of the weighted fit (≈ 1 for a
 recording the model describes) and the rms relative difference of the deviations.
@@ -33,11 +38,22 @@ from numpy.typing import NDArray
 
 from ahrskit.calibration.allan import AllanResult, edf, local_slope
 
-__all__ = ["OCTAVE_CORRELATION", "NoiseFigure", "NoiseModel", "fit_noise_model"]
+__all__ = [
+    "MODEL_TOLERANCE",
+    "OCTAVE_CORRELATION",
+    "UNCERTAINTY_SCALE",
+    "NoiseFigure",
+    "NoiseModel",
+    "fit_noise_model",
+    "quantisation_visible",
+]
 
-#: Correlation of overlapping Allan variances one octave apart (measured on simulated white,
-#: flicker and random-walk noise: ``python benchmarks/allan_bench.py --correlation``).
-OCTAVE_CORRELATION = 0.6
+#: Correlation assumed between overlapping Allan variances one octave apart.
+OCTAVE_CORRELATION = 0.7
+#: Factor on the figures' 1-σ uncertainties: the spread of (fit − truth)/σ over simulated
+#: hour-long recordings with all three noises (``python benchmarks/allan_bench.py``, "z
+#: spread") is up to 1.25 without it — the χ² model of the weights is approximate.
+UNCERTAINTY_SCALE = 1.25
 #: Relative accuracy of the model itself, on σ²: added in quadrature to each estimate's
 #: statistical scatter, so that a recording of millions of samples does not claim more
 #: precision than a four-term model can describe.
@@ -126,7 +142,8 @@ class NoiseModel:
 
     def term_adev(self, term: str, taus_s: NDArray[np.float64]) -> NDArray[np.float64]:
         """σ(τ) of one term alone (the straight line of the log-log plot)."""
-        return np.sqrt(self.coefficients[_TERMS.index(term)] * _design(taus_s)[:, _TERMS.index(term)])
+        i = _TERMS.index(term)
+        return np.sqrt(self.coefficients[i] * _design(np.asarray(taus_s, dtype=float))[:, i])
 
     def to_dict(self) -> dict:
         """JSON-able summary (figures, τ of the minimum, residuals)."""
@@ -197,6 +214,8 @@ def fit_noise_model(
             "(use at least a few minutes of still data)"
         )
     a = _design(taus)
+    if not quantisation_visible(avar):
+        a[:, 0] = 0.0  # rate-output sensors round the rate: white, not angle quantisation
     log2_tau = np.log2(taus)
     model = avar.copy()
     slopes = local_slope(taus, np.sqrt(avar))  # first pass: the measured slopes
@@ -209,7 +228,7 @@ def fit_noise_model(
     resid = avar - model
     dof = max(taus.size - int(np.count_nonzero(c > 0)), 1)
     chi2_dof = float(resid @ w @ resid / dof)
-    cov = np.linalg.pinv(a.T @ w @ a) * max(chi2_dof, 1.0)
+    cov = np.linalg.pinv(a.T @ w @ a) * max(chi2_dof, 1.0) * UNCERTAINTY_SCALE**2
     z = float(norm.ppf(0.5 + confidence / 2.0))
     names = _UNITS[sensor]
     figures = {names[t]: _figure(c[i], cov[i, i], z) for i, t in enumerate(_TERMS)}
@@ -226,6 +245,11 @@ def fit_noise_model(
         coefficients=c,
         covariance=cov,
     )
+
+
+def quantisation_visible(avar: NDArray[np.float64]) -> bool:
+    """True when σ falls faster than τ^−¾ over the first octave (towards the −1 slope of Q)."""
+    return bool(avar[1] < avar[0] * 2.0**-1.5)
 
 
 def _pooled_avar(result: AllanResult, column: int | None) -> tuple[NDArray[np.float64], int]:

@@ -22,6 +22,7 @@ from ahrskit.sim.imu import (
     specific_force,
     white_noise_std,
 )
+from ahrskit.sim.noise import bias_instability, bias_instability_avar, random_walk
 from ahrskit.sim.trajectory import (
     PAPER_ANGLES_DEG,
     Segment,
@@ -46,6 +47,8 @@ __all__ = [
     "SimCapture",
     "Trajectory",
     "add_shake",
+    "bias_instability",
+    "bias_instability_avar",
     "body_rates_from_euler",
     "calibration_captures",
     "datasheet_errors",
@@ -53,6 +56,7 @@ __all__ = [
     "paper_scenario",
     "platform_script",
     "random_motion",
+    "random_walk",
     "rotation_capture",
     "rotation_trajectory",
     "simulate_imu",

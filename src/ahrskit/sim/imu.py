@@ -12,8 +12,9 @@ with :math:`R_k` the sensor-to-ENU rotation, :math:`b_g, b_a` constant biases,
 :math:`β_k` a gyro bias random walk (:math:`β_k = β_{k-1} + σ_β \sqrt{Δt}\,w_k`, the rate
 random walk), and white noises :math:`n`. Optionally the gyro and accelerometer biases also
 carry a bias instability (flicker-like, a sum of Gauss-Markov processes) and the
-accelerometer bias a random walk (:mod:`ahrskit.sim.noise`, with their Allan deviations). Then the readings are quantised as the chip does (rounded to counts, clipped
-to int16 or to the AK8963 range), the field in the AK8963's own axes with its ASA applied.
+accelerometer bias a random walk (:mod:`ahrskit.sim.noise`, with their Allan deviations).
+Then the readings are quantised as the chip does (rounded to counts, clipped to int16 or to
+the AK8963 range), the field in the AK8963's own axes with its ASA applied.
 
 **Bandwidth assumption.** A noise density :math:`N` (unit/√Hz) is read as the intensity of
 a continuous white noise, so the white noise per sample has standard deviation

@@ -1,27 +1,27 @@
 r"""Coloured sensor noises with a known Allan deviation: bias instability and rate random walk.
 
 **Bias instability** (flicker noise, flat Allan deviation) is approximated by a sum of
-independent first-order Gauss-Markov processes with log-spaced correlation times
-:math:`T_j` (``correlation_s``), each of stationary variance :math:`s^2`:
+independent first-order Gauss-Markov (AR(1)) processes with log-spaced correlation times
+:math:`T_j` (``correlation_s``, default 3 per decade from half a sample to 10⁵ s), each of
+stationary variance :math:`s_j^2`:
 
-.. math:: b_{j,k} = φ_j b_{j,k-1} + s\sqrt{1-φ_j^2}\,w_{j,k}, \qquad φ_j = e^{-Δt/T_j}
+.. math:: b_{j,k} = φ_j b_{j,k-1} + s_j\sqrt{1-φ_j^2}\,w_{j,k}, \qquad φ_j = e^{-Δt/T_j}
 
-(exact discretisation; the initial state is drawn from the stationary law). One process has
-the Allan variance (continuous averages; Tehrani 1983)
+(the initial state is drawn from the stationary law). The Allan variance of one unit AR(1)
+process at :math:`m` samples is exactly
 
-.. math:: σ_j^2(τ) = \frac{2 s^2 T_j}{τ}\left[1 - \frac{T_j}{2τ}
-          \left(3 - 4e^{-τ/T_j} + e^{-2τ/T_j}\right)\right],
+.. math:: A_j(m) = \frac{1}{m^2}\left[m + \frac{2φ(m(1-φ) - 1 + φ^m)}{(1-φ)^2}
+          - \frac{φ(1-φ^m)^2}{(1-φ)^2}\right]
 
-the sum has the sum of them (:func:`bias_instability_avar`), and :math:`s` is set so that its
-geometric mean over :math:`10T_{min} ≤ τ ≤ T_{max}/10` is the IEEE 952 flicker floor
+and the variances :math:`s_j^2 ≥ 0` are chosen by non-negative least squares so that
+:math:`\sum_j s_j^2 A_j(m)` equals the IEEE 952 flicker floor
 
 .. math:: σ^2(τ) = \frac{2 \ln 2}{π} B^2 \quad (σ ≈ 0.664\,B)
 
-of the bias instability coefficient :math:`B`. The default correlation times run from 2
-samples to 10⁵ s, 3 per decade (:func:`flicker_correlation_s`); σ is then within −4 %/+1 %
-of the floor for :math:`10T_{min} ≤ τ ≤ T_{max}/10` (``tests/test_noise_sim.py``) and falls
-below it outside (the process is a random walk below its shortest correlation time and white
-beyond its longest).
+of the bias instability coefficient :math:`B` for :math:`1 ≤ m ≤ f_s T_{max}/10`. With
+the defaults σ is within ±1 % of the floor over that band (``tests/test_noise_sim.py``)
+and falls below it beyond (the process is white beyond its longest correlation time).
+:func:`bias_instability_avar` gives the exact Allan variance of the simulated process.
 
 **Rate random walk** of density :math:`K` (unit/√s): :math:`β_k = β_{k-1} + K\sqrt{Δt}\,w_k`,
 Allan variance :math:`K^2 τ / 3`.
@@ -52,8 +52,8 @@ FLICKER_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
 
 
 def flicker_correlation_s(rate_hz: float) -> NDArray[np.float64]:
-    """Default correlation times, s: 3 per decade from 2 samples to 10⁵ s."""
-    lo = math.ceil(3.0 * math.log10(2.0 / rate_hz) - 1e-9) / 3.0
+    """Default correlation times, s: 3 per decade from half a sample to 10⁵ s."""
+    lo = math.ceil(3.0 * math.log10(0.5 / rate_hz) - 1e-9) / 3.0
     return 10.0 ** np.arange(lo, math.log10(FLICKER_MAX_CORRELATION_S) + 1e-9, 1.0 / 3.0)
 
 
@@ -68,47 +68,48 @@ def _gauss_markov(drive: NDArray[np.float64], phi: float, x0: NDArray[np.float64
     return out
 
 
-def _gauss_markov_avar(taus: NDArray[np.float64], corr_s: float) -> NDArray[np.float64]:
-    """Allan variance of one Gauss-Markov process of unit variance and correlation ``corr_s``."""
-    a = taus / corr_s
-    return 2.0 * corr_s / taus * (1.0 - (3.0 - 4.0 * np.exp(-a) + np.exp(-2.0 * a)) / (2.0 * a))
-
-
-def _unit_flicker_avar(taus: NDArray[np.float64], correlation_s) -> NDArray[np.float64]:
-    return sum(_gauss_markov_avar(taus, t) for t in correlation_s)
-
-
-def _process_variance(coefficient: float, correlation_s) -> float:
-    """Stationary variance s² of each process giving the floor (2 ln2/π) B²."""
-    t = np.asarray(correlation_s, dtype=np.float64)
-    band = np.geomspace(10.0 * t.min(), t.max() / 10.0, 64)
-    geo_mean = math.exp(float(np.mean(np.log(_unit_flicker_avar(band, t)))))
-    return FLICKER_FLOOR**2 * coefficient**2 / geo_mean
+def _ar1_avar(factors: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Allan variance (len(factors), len(phi)) of unit-variance AR(1) processes, exact."""
+    m = np.asarray(factors, dtype=np.float64)[:, None]
+    p = np.asarray(phi, dtype=np.float64)[None, :]
+    q = 1.0 - p
+    var_mean = m + 2.0 * p * (m * q - 1.0 + p**m) / q**2
+    cov_next = p * (1.0 - p**m) ** 2 / q**2
+    return (var_mean - cov_next) / m**2
 
 
 def _check_correlation(correlation_s, rate_hz: float) -> NDArray[np.float64]:
     if correlation_s is None:
         return flicker_correlation_s(rate_hz)
     t = np.asarray(correlation_s, dtype=np.float64).reshape(-1)
-    if t.size < 2 or not np.all(np.isfinite(t)) or t.min() < 2.0 / rate_hz:
-        raise ValueError(
-            "correlation_s must hold at least 2 correlation times of ≥ 2 sample intervals "
-            f"({2.0 / rate_hz:g} s); got {correlation_s!r}"
-        )
+    if t.size < 2 or not np.all(np.isfinite(t) & (t > 0)):
+        raise ValueError(f"correlation_s must hold at least 2 positive times, s; got {t!r}")
     return np.sort(t)
+
+
+def _flicker_design(rate_hz: float, correlation_s) -> tuple[NDArray, NDArray]:
+    """φ_j and the variances s_j² giving the floor (2 ln2/π) per unit B² (module docstring)."""
+    from scipy.optimize import nnls
+
+    t = _check_correlation(correlation_s, rate_hz)
+    phi = np.exp(-1.0 / (rate_hz * t))
+    top = max(t.max() * rate_hz / 10.0, 2.0)
+    grid = np.unique(np.round(np.geomspace(1.0, top, 300)))
+    weights, _ = nnls(_ar1_avar(grid, phi), np.ones(grid.size), maxiter=10 * t.size)
+    return phi, weights * FLICKER_FLOOR**2
 
 
 def bias_instability_avar(
     taus_s: ArrayLike, coefficient: float, rate_hz: float, correlation_s=None
 ) -> NDArray[np.float64]:
-    """Allan variance of :func:`bias_instability`'s process at ``taus_s`` (unit²).
+    """Exact Allan variance of :func:`bias_instability`'s process at ``taus_s`` (unit²).
 
     ``coefficient`` is B (rad/s or m/s²); ``rate_hz`` and ``correlation_s`` as given to
-    :func:`bias_instability`. Continuous-time averages: exact for τ ≫ 1/f_s.
+    :func:`bias_instability`; τ is rounded to whole samples.
     """
-    taus = np.asarray(taus_s, dtype=np.float64)
-    t = _check_correlation(correlation_s, rate_hz)
-    return _process_variance(coefficient, t) * _unit_flicker_avar(taus, t)
+    phi, var = _flicker_design(rate_hz, correlation_s)
+    factors = np.maximum(np.round(np.asarray(taus_s, dtype=np.float64) * rate_hz), 1.0)
+    return coefficient**2 * (_ar1_avar(factors.reshape(-1), phi) @ var).reshape(factors.shape)
 
 
 def bias_instability(
@@ -126,14 +127,13 @@ def bias_instability(
     :func:`flicker_correlation_s`). Draws, per process in order of increasing correlation
     time, its initial state (axes,) then its driving noise (n, axes).
     """
-    t = _check_correlation(correlation_s, rate_hz)
-    s = math.sqrt(_process_variance(coefficient, t))
+    phis, variances = _flicker_design(rate_hz, correlation_s)
     out = np.zeros((n, axes))
-    for corr in t:
-        phi = math.exp(-1.0 / (rate_hz * corr))
+    for phi, var in zip(phis, variances, strict=True):
+        s = coefficient * math.sqrt(var)
         x0 = s * rng.standard_normal(axes)
         drive = s * math.sqrt(1.0 - phi * phi) * rng.standard_normal((n, axes))
-        out += _gauss_markov(drive, phi, x0)
+        out += _gauss_markov(drive, float(phi), x0)
     return out
 
 
