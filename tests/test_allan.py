@@ -1,0 +1,81 @@
+"""ahrskit.calibration.allan: against allantools, the white-noise law, intervals, bad input."""
+
+import numpy as np
+import pytest
+
+from ahrskit.calibration import allan
+from ahrskit.calibration.allan import edf, octave_factors
+
+allantools = pytest.importorskip("allantools")
+
+
+def _signal(n=20000, seed=3):
+    rng = np.random.default_rng(seed)
+    white = 0.01 * rng.standard_normal(n)
+    walk = 1e-4 * np.cumsum(rng.standard_normal(n))
+    return white + walk + 0.3  # an offset, as a gyro bias
+
+
+def test_matches_allantools_oadev_to_1e9():
+    y = _signal()
+    res = allan(y, 100.0)
+    taus, adev, _, _ = allantools.oadev(y, rate=100.0, data_type="freq", taus=res.taus_s)
+    np.testing.assert_allclose(taus, res.taus_s)
+    np.testing.assert_allclose(res.adev, adev, rtol=1e-9, atol=0)
+
+
+def test_matches_allantools_on_chosen_taus_and_each_column():
+    y = np.column_stack([_signal(seed=1), _signal(seed=2)])
+    res = allan(y, 50.0, taus=[0.02, 0.1, 0.1, 1.0, 7.3, 1e6])
+    np.testing.assert_array_equal(res.factors, [1, 5, 50, 365])  # duplicates, > N/2 dropped
+    for c in range(2):
+        _, adev, _, _ = allantools.oadev(y[:, c], rate=50.0, data_type="freq", taus=res.taus_s)
+        np.testing.assert_allclose(res.adev[:, c], adev, rtol=1e-9, atol=0)
+
+
+def test_white_noise_follows_n_over_sqrt_tau():
+    rate, density = 100.0, 2e-3  # rad/s/√Hz
+    rng = np.random.default_rng(0)
+    y = density * np.sqrt(rate) * rng.standard_normal((200_000, 3))
+    res = allan(y, rate, taus=[0.01, 0.1, 1.0])
+    expected = density / np.sqrt(res.taus_s)
+    np.testing.assert_allclose(res.adev.mean(axis=1), expected, rtol=0.02)
+    assert np.all(res.lo < res.adev) and np.all(res.adev < res.hi)
+
+
+def test_intervals_cover_white_noise_at_their_level():
+    rate, n, trials = 10.0, 4000, 300
+    rng = np.random.default_rng(5)
+    inside = 0
+    for _ in range(trials):
+        res = allan(rng.standard_normal(n), rate, taus=[1.6], slope=-0.5, confidence=0.9)
+        truth = 1.0 / np.sqrt(1.6 * rate)  # σ² = σ_y² / m
+        inside += int(res.lo[0] <= truth <= res.hi[0])
+    assert 0.85 <= inside / trials <= 0.95
+
+
+def test_edf_of_white_noise_at_one_sample_is_about_three_halves_n():
+    nu = edf(100_001, [1], [-0.5])
+    assert nu[0] == pytest.approx((1.5 * 100_000 - 2.0) * 4 / 9, rel=1e-4)
+    assert edf(1001, [2, 2, 2], [-0.5, 0.0, 0.5]).shape == (3,)
+
+
+def test_octave_factors_stop_at_half_the_samples():
+    np.testing.assert_array_equal(octave_factors(9), [1, 2, 4])
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        octave_factors(1)
+
+
+@pytest.mark.parametrize(
+    ("signal", "kwargs", "match"),
+    [
+        (np.ones(1), {}, "N ≥ 2"),
+        (np.array([1.0, np.nan, 2.0]), {}, "non-finite"),
+        (np.ones(100), {"taus": [-1.0]}, "positive finite"),
+        (np.ones(100), {"taus": [100.0]}, "no τ"),
+        (np.ones(100), {"confidence": 1.5}, "confidence"),
+    ],
+)
+def test_bad_input_is_a_clear_value_error(signal, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        allan(signal, 10.0, **kwargs)
