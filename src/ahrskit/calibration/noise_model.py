@@ -93,8 +93,9 @@ class NoiseFigure:
 
     def to_dict(self) -> dict[str, float | bool]:
         """JSON-able dict."""
-        return {"value": self.value, "sigma": self.sigma, "lo": self.lo, "hi": self.hi,
-                "visible": self.visible}
+        return {"value": float(self.value), "sigma": float(self.sigma), "lo": float(self.lo),
+                "hi": float(self.hi),
+                "visible": bool(self.visible)}
 
 
 @dataclass(frozen=True)
