@@ -23,7 +23,9 @@ that changes the bias as much over :math:`τ_B` (the flat minimum) as flicker no
 :math:`K_b^2 = K^2 + 2σ_B^2/τ_B`. ``paper-ekf`` has no bias state: its gyro density also
 carries the angle error a bias of :math:`σ_B` makes over :math:`τ_B`,
 :math:`(σ_B τ_B)^2 = q τ_B`. Unmodelled errors (scale, misalignment, vibration) come on top
-of all these in motion; a still recording cannot see them.
+of all these in motion; a still recording cannot see them. A term not visible in the
+recording enters with the upper end of its interval; a parameter that comes out 0 is left
+out (the preset's value stays).
 
 The file (:func:`params_document`) holds ``"methods": {name: params}`` for every method
 above, plus ``"method"``/``"params"`` of ``mekf`` so that a reader of ``ahrskit tune``'s
@@ -124,10 +126,16 @@ def analyse_still(
     return StillNoise(allan(gyr, rate_hz), allan(acc, rate_hz))
 
 
+def _value_or_bound(model: NoiseModel, term: str) -> float:
+    """The figure where visible, else the upper end of its interval (a safe bound)."""
+    f = model.figure(term)
+    return f.value if f.visible else f.hi
+
+
 def bias_walk(model: NoiseModel) -> float:
     """K_b: the rate random walk plus the bias instability as a random walk (module doc)."""
-    k = model.figure("random_walk").value
-    sigma_b = _FLICKER * model.figure("bias_instability").value
+    k = _value_or_bound(model, "random_walk")
+    sigma_b = _FLICKER * _value_or_bound(model, "bias_instability")
     return math.sqrt(k * k + 2.0 * sigma_b**2 / model.bias_instability_tau_s)
 
 
@@ -136,7 +144,7 @@ def filter_params(noise: StillNoise) -> dict[str, dict[str, float]]:
     n_g = noise.gyro.figure("white").value
     n_a = noise.accel.figure("white").value
     k_b = bias_walk(noise.gyro)
-    sigma_b = _FLICKER * noise.gyro.figure("bias_instability").value
+    sigma_b = _FLICKER * _value_or_bound(noise.gyro, "bias_instability")
     mekf = {
         "gyr_noise_rad_s_sqrt_hz": n_g,
         "rest_gyr_noise_rad_s_sqrt_hz": n_g,
@@ -152,8 +160,8 @@ def filter_params(noise: StillNoise) -> dict[str, dict[str, float]]:
     out: dict[str, dict[str, float]] = {}
     for name in NOISE_METHODS:
         base = name.removesuffix("-6d")
-        out[name] = dict(mekf if base.startswith("mekf") else bias if base.endswith("bias")
-                         else paper)
+        chosen = mekf if base.startswith("mekf") else bias if base.endswith("bias") else paper
+        out[name] = {k: v for k, v in chosen.items() if v > 0.0}  # 0: keep the preset's
     return out
 
 
