@@ -50,9 +50,10 @@ __all__ = [
 
 #: Correlation assumed between overlapping Allan variances one octave apart.
 OCTAVE_CORRELATION = 0.7
-#: Factor on the figures' 1-σ uncertainties: the spread of (fit − truth)/σ over simulated
-#: hour-long recordings with all three noises (``python benchmarks/allan_bench.py``, "z
-#: spread") is up to 1.25 without it — the χ² model of the weights is approximate.
+#: Factor on the figures' 1-σ uncertainties. Without it the spread of (fit − truth)/σ reached
+#: 1.2–1.25 on simulated hours whose terms overlap strongly (tests/test_noise_model.py's
+#: figures with a rate random walk of 3e-5 rad/s/√s): the χ² model of the weights is
+#: approximate. ``python benchmarks/allan_bench.py`` prints the spread with it.
 UNCERTAINTY_SCALE = 1.25
 #: Relative accuracy of the model itself, on σ²: added in quadrature to each estimate's
 #: statistical scatter, so that a recording of millions of samples does not claim more
