@@ -103,3 +103,29 @@ def test_mekf_with_the_written_parameters_beats_the_preset_on_a_noisier_chip():
         ]
         gains.append(errors[0] - errors[1])
     assert all(g > 0 for g in gains), gains
+
+
+def test_params_for_picks_the_method_and_names_the_others(tmp_path):
+    from ahrskit.calibration.noise_params import params_for
+
+    tuned = tmp_path / "tuned.json"
+    tuned.write_text(json.dumps({"method": "paper-ekf", "params": {"p0_rad2": 2.0}}))
+    assert params_for(tuned, "paper-ekf") == {"p0_rad2": 2.0}
+    with pytest.raises(ValueError, match="no parameters for method 'mekf'; it has paper-ekf"):
+        params_for(tuned, "mekf")
+
+
+def test_live_runs_with_a_noise_parameter_file(tmp_path, capsys):
+    from ahrskit.calibration.noise_params import params_document
+
+    si = _still(120.0).si()
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(params_document(analyse_still(si.gyr, si.acc, RATE))))
+    argv = ["live", "--simulate", "--seconds", "1", "--sim-speed", "10", "--json",
+            "--device", "MPU6050", "--method", "mekf-6d", "--params", str(path)]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["method"] == "mekf-6d"
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"method": "mekf-6d", "params": {"no_such_parameter": 1.0}}))
+    assert main([*argv[:-1], str(bad)]) == 2  # the file's parameters do reach the estimator
+    assert "no_such_parameter" in capsys.readouterr().err

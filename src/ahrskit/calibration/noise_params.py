@@ -55,6 +55,7 @@ __all__ = [
     "datasheet_ratio",
     "filter_params",
     "params_document",
+    "params_for",
     "read_params_file",
 ]
 
@@ -201,3 +202,13 @@ def read_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     ):
         raise ValueError(f"{path}: expected method names mapped to parameter objects")
     return methods
+
+
+def params_for(path: str | Path, method: str) -> dict[str, Any]:
+    """The parameters of ``method`` in a file of ``ahrskit tune`` or ``ahrskit noise``."""
+    methods = read_params_file(path)
+    if method not in methods:
+        raise ValueError(
+            f"{path} holds no parameters for method {method!r}; it has {', '.join(methods)}"
+        )
+    return dict(methods[method])

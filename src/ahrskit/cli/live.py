@@ -35,6 +35,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     add_device_arguments(p)
     add_method_arguments(p, many=False)
+    p.add_argument(
+        "--params", metavar="FILE", help="parameter file of `ahrskit tune` or `ahrskit noise`"
+    )
     p.add_argument("--plot", action="store_true", help="also plot the angles (matplotlib)")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
     p.add_argument(
@@ -180,6 +183,10 @@ def run(args: argparse.Namespace) -> int:
     from ahrskit.devices.session import session_from_args
 
     params = method_overrides(args.method, args.param)
+    if args.params:
+        from ahrskit.calibration.noise_params import params_for
+
+        params = {**params_for(args.params, args.method), **params}  # --param wins
     calibration = None
     if args.calibration:
         from ahrskit.calibration import as_calibration
