@@ -20,17 +20,20 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 
 
-def time_allan(n: int) -> float:
+def time_allan(n: int) -> tuple[float, float]:
+    """Best of 3 (wall s, CPU s of this process); on a shared machine CPU time is the
+    figure an idle core would give."""
     from ahrskit.calibration import allan
 
     y = np.random.default_rng(0).standard_normal(n)
     allan(y[:1000], 100.0)  # compile
-    best = np.inf
+    wall = cpu = np.inf
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         allan(y, 100.0)
-        best = min(best, time.perf_counter() - t0)
-    return best
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return wall, cpu
 
 
 def calibration(seeds: int) -> None:
@@ -88,9 +91,13 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--samples", type=int, default=10_000_000)
     p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--speed-only", action="store_true", help="only time allan")
     args = p.parse_args()
-    print(f"allan on {args.samples:.0e} samples (1 axis, octave τ): "
-          f"{time_allan(args.samples):.2f} s (load average {os.getloadavg()[0]:.1f})")
+    wall, cpu = time_allan(args.samples)
+    print(f"allan on {args.samples:.0e} samples (1 axis, octave τ): {wall:.2f} s wall, "
+          f"{cpu:.2f} s CPU (load average {os.getloadavg()[0]:.1f})")
+    if args.speed_only:
+        return
     calibration(args.seeds)
     for factor in (3.0, 1.0 / 3.0):
         mekf_gain(factor)
