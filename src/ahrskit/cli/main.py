@@ -18,6 +18,7 @@ COMMANDS = {
     "live": "ahrskit.cli.live",
     "methods": "ahrskit.cli.methods",
     "formats": "ahrskit.cli.formats",
+    "noise": "ahrskit.cli.noise",
 }
 
 
