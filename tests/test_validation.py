@@ -67,3 +67,78 @@ def test_gyr_in_degrees_is_named_with_its_peak():
     gyr[40, 1] = -90.0
     with pytest.raises(ValueError, match=r"gyr reaches 90\.0.*°/s"):
         v.check_units(gyr, np.tile([0.0, 0.0, 9.81], (100, 1)), None)
+
+
+# --- per-sample validity: magnetometer and gyro ---------------------------------------------
+def _field(n, rng):
+    return rng.normal([20.0, 0.0, -40.0], 0.5, size=(n, 3))
+
+
+def test_mag_validity_marks_zero_nonfinite_and_saturated_rows(rng):
+    m = _field(20, rng)
+    m[2] = 0.0  # dropout
+    m[5, 1] = np.nan
+    m[7, 2] = -np.inf
+    m[9] = [4912.0, 0.0, 0.0]  # one axis at the AK8963 full scale
+    m[11] = [-4890.0, 1.0, 1.0]  # within 0.5 % of it
+    m[13] = [2000.0, 2000.0, 1000.0]  # Σ|H| ≥ 4912 µT: the chip's HOFL overflow
+    m[15] = [0.0, 0.0, 0.15]  # one count, not a dropout
+    ok = v.mag_validity(m)
+    assert ok.shape == (20,) and ok.dtype == bool
+    assert sorted(np.flatnonzero(~ok)) == [2, 5, 7, 9, 11, 13]
+
+
+def test_mag_validity_full_scale_is_a_parameter(rng):
+    m = _field(5, rng)
+    m[1] = [1200.0, 0.0, 0.0]  # the 12 gauss range of another magnetometer
+    assert v.mag_validity(m)[1]
+    assert not v.mag_validity(m, full_scale_ut=1200.0)[1]
+
+
+def test_mag_validity_stuck_runs_beyond_the_bound(rng):
+    m = _field(1000, rng)
+    m[100:400] = m[100]  # 300 identical samples: stuck (bound 250)
+    m[600:725] = m[600]  # 125 identical samples: an 8 Hz reading held at 1 kHz, believed
+    ok = v.mag_validity(m)
+    assert not ok[100:400].any()
+    assert ok[:100].all() and ok[400:].all()
+    assert v.mag_validity(m, stuck_samples=100)[600:725].sum() == 0
+
+
+def test_mag_validity_of_a_clean_capture_is_all_true(rng):
+    assert v.mag_validity(_field(500, rng)).all()
+    assert v.mag_validity(np.zeros((0, 3))).shape == (0,)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"full_scale_ut": 0.0}, "full_scale_ut"),
+        ({"full_scale_ut": np.nan}, "full_scale_ut"),
+        ({"stuck_samples": 0}, "stuck_samples"),
+        ({"stuck_samples": 2.5}, "stuck_samples"),
+    ],
+)
+def test_mag_validity_rejects_bad_settings(kwargs, match, rng):
+    with pytest.raises(ValueError, match=match):
+        v.mag_validity(_field(5, rng), **kwargs)
+
+
+def test_mag_validity_rejects_a_wrong_shape_and_complex():
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        v.mag_validity(np.ones((4, 2)))
+    with pytest.raises(ValueError, match="real numbers"):
+        v.mag_validity(np.ones((4, 3), complex))
+
+
+def test_gyro_clipped_at_the_configured_range():
+    fs = np.radians(2000.0)  # 34.9 rad/s
+    gyr = np.zeros((6, 3))
+    gyr[1, 2] = fs * 32767 / 32768  # the last int16 count: a 40 rad/s spin read as 34.9
+    gyr[2, 0] = -fs
+    gyr[3, 1] = 0.9 * fs  # fast, not clipped
+    gyr[4, 1] = np.nan  # not a clip (as_samples refuses it elsewhere)
+    clipped = v.gyro_clipped(gyr, fs)
+    assert clipped.tolist() == [False, True, True, False, False, False]
+    with pytest.raises(ValueError, match="full_scale_rad_s"):
+        v.gyro_clipped(gyr, -1.0)

@@ -1,0 +1,113 @@
+r"""Which samples can be fused: magnetometer samples that cannot be a field, clipped gyro.
+
+Pure masks over a recording, (N,) bool; the filters skip the magnetometer update where
+:func:`mag_validity` is False, and a report names the samples where :func:`gyro_clipped` is
+True (the true rate may have been larger than the one read).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "AK8963_FULL_SCALE_UT",
+    "FULL_SCALE_REL_TOL",
+    "MAG_STUCK_SAMPLES",
+    "gyro_clipped",
+    "mag_validity",
+]
+
+#: AK8963 measurement range, µT (16 bit: 32760 counts × 0.15 µT/LSB); the chip's overflow
+#: bit HOFL is set when |H_x| + |H_y| + |H_z| ≥ this.
+AK8963_FULL_SCALE_UT = 4912.0
+#: A sample within this fraction of a full scale is at it (the last count of an int16 is
+#: 32767/32768 of the nominal range, and a sensitivity adjustment rescales a little).
+FULL_SCALE_REL_TOL = 0.005
+#: Identical consecutive magnetometer samples beyond this run length mean a stuck sensor. The
+#: AK8963's slowest continuous mode is 8 Hz, held between readings: 125 repeats at 1 kHz.
+MAG_STUCK_SAMPLES = 250
+
+
+def _as_rows(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``x`` as float64 (N, 3), NaN allowed (the validity masks judge them)."""
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers with shape (N, 3); got dtype {arr.dtype}")
+    arr = arr.astype(np.float64, copy=False)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3); got {arr.shape}")
+    return arr
+
+
+def _at_full_scale(x: NDArray[np.float64], full_scale: float, name: str) -> NDArray[np.bool_]:
+    fs = float(full_scale)
+    if not (math.isfinite(fs) and fs > 0):
+        raise ValueError(f"{name} must be a positive finite full scale; got {full_scale!r}")
+    with np.errstate(invalid="ignore"):
+        return np.any(np.abs(x) >= (1.0 - FULL_SCALE_REL_TOL) * fs, axis=1)
+
+
+def _long_repeats(x: NDArray[np.float64], longest: int) -> NDArray[np.bool_]:
+    """Rows belonging to a run of more than ``longest`` identical consecutive rows."""
+    n = x.shape[0]
+    same = np.all(x[1:] == x[:-1], axis=1)  # same[k]: row k+1 repeats row k
+    starts = np.flatnonzero(np.concatenate([[True], ~same]))
+    lengths = np.diff(np.concatenate([starts, [n]]))
+    return np.repeat(lengths > longest, lengths)
+
+
+def mag_validity(
+    mag: ArrayLike,
+    *,
+    full_scale_ut: float = AK8963_FULL_SCALE_UT,
+    stuck_samples: int = MAG_STUCK_SAMPLES,
+) -> NDArray[np.bool_]:
+    r"""Which magnetometer samples can be a field (True) and must not be fused (False).
+
+    A sample (row, µT) is invalid when it is all zero (a dropout), has a NaN or inf, is
+    saturated (some :math:`|m_i| \ge 0.995\,m_{fs}`, or the AK8963's overflow condition
+    :math:`\sum_i |m_i| \ge m_{fs}`), or belongs to a run of more than ``stuck_samples``
+    identical consecutive samples (a stuck sensor; the whole run is invalid).
+
+    Parameters
+    ----------
+    mag : array (N, 3)
+        Magnetic field, µT.
+    full_scale_ut : float
+        Measurement range of the magnetometer, µT (AK8963: 4912).
+    stuck_samples : int
+        Longest run of identical samples that is still believed (a held slow-mode reading).
+
+    Returns
+    -------
+    ndarray (N,) bool
+    """
+    m = _as_rows(mag, "mag")
+    if isinstance(stuck_samples, bool) or not isinstance(stuck_samples, int | np.integer):
+        raise ValueError(f"stuck_samples must be an integer count; got {stuck_samples!r}")
+    if stuck_samples < 1:
+        raise ValueError(f"stuck_samples must be ≥ 1; got {stuck_samples}")
+    finite = np.all(np.isfinite(m), axis=1)
+    zero = np.all(m == 0.0, axis=1)
+    saturated = _at_full_scale(m, full_scale_ut, "full_scale_ut")
+    with np.errstate(invalid="ignore"):
+        saturated |= np.sum(np.abs(m), axis=1) >= float(full_scale_ut)
+    stuck = _long_repeats(m, int(stuck_samples)) if m.shape[0] else np.zeros(0, bool)
+    return finite & ~zero & ~saturated & ~stuck
+
+
+def gyro_clipped(gyr: ArrayLike, full_scale_rad_s: float) -> NDArray[np.bool_]:
+    r"""Gyro samples (N,) with some axis at the configured full scale (clipped: the true
+    rate may be larger), :math:`|\omega_i| \ge 0.995\,\omega_{fs}`.
+
+    Parameters
+    ----------
+    gyr : array (N, 3)
+        Angular rate, rad/s.
+    full_scale_rad_s : float
+        The gyro's configured range, rad/s (±2000 °/s = 34.9 rad/s).
+    """
+    return _at_full_scale(_as_rows(gyr, "gyr"), full_scale_rad_s, "full_scale_rad_s")
