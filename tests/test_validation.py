@@ -142,3 +142,218 @@ def test_gyro_clipped_at_the_configured_range():
     assert clipped.tolist() == [False, True, True, False, False, False]
     with pytest.raises(ValueError, match="full_scale_rad_s"):
         v.gyro_clipped(gyr, -1.0)
+
+
+# --- units and rates from the physics -----------------------------------------------------
+DEG_PER_RAD = 180.0 / np.pi
+
+
+def _slow_motion(rng, n=3000, rate_hz=100.0, amplitude_rad_s=0.15):
+    """Slow tumbling (peak ≲ 1 rad/s, i.e. ≲ 57 °/s: under the 35 rad/s magnitude check
+    when read in °/s) with MPU9250-like noise, in rad/s, m/s² and µT."""
+    from tests._motion import ideal_imu, integrate_body_rates, smooth_rates
+
+    dt = 1.0 / rate_hz
+    gyr = smooth_rates(n, dt, rng, amplitude_rad_s=amplitude_rad_s)
+    acc, mag = ideal_imu(integrate_body_rates(np.array([1.0, 0, 0, 0]), gyr, dt))
+    gyr = gyr + rng.normal(0.0, 0.01 * np.radians(1.0) * np.sqrt(rate_hz), gyr.shape)
+    acc = acc + rng.normal(0.0, 0.03, acc.shape)
+    return gyr, acc, mag, dt
+
+
+def test_gravity_comparison_of_slow_motion_in_rad_s_agrees(rng):
+    gyr, acc, _, dt = _slow_motion(rng)
+    c = v.compare_gyro_with_gravity(gyr, acc, dt)
+    assert c.n_turning >= v.MOTION_MIN_WINDOWS
+    assert 0.8 < c.ratio < 1.25
+    v.check_units(gyr, acc, None, dt_s=dt)  # no error
+
+
+def test_slow_motion_in_degrees_is_named_with_its_factor(rng):
+    gyr, acc, mag, dt = _slow_motion(rng)
+    deg = gyr * DEG_PER_RAD
+    assert np.abs(deg).max() < v.MAX_GYRO_RAD_S  # the magnitude check alone passes it
+    c = v.compare_gyro_with_gravity(deg, acc, dt)
+    assert 45 < c.ratio < 70
+    with pytest.raises(ValueError, match=r"gyr looks like °/s \(rotation .*× the accelerometer"):
+        v.check_units(deg, acc, mag, dt_s=dt)
+    v.check_units(deg, acc, mag)  # without periods only the magnitudes are judged
+
+
+def test_wrong_rate_is_named_by_the_gravity_comparison(rng):
+    gyr, acc, _, dt = _slow_motion(rng)
+    with pytest.raises(ValueError, match=r"periods are .*× too short.*rate_hz"):
+        v.check_units(gyr, acc, None, dt_s=dt / 10.0)  # rate_hz 1000 given for 100 Hz data
+    with pytest.raises(ValueError, match=r"periods are .*× too long"):
+        v.check_units(gyr, acc, None, dt_s=dt * 10.0)
+
+
+def test_still_recording_in_degrees_is_caught_by_its_noise(rng):
+    """Still, the accelerometer shows gravity fixed: a °/s gyro read as rad/s is 57× noisier
+    than any MEMS gyro (here MPU9250-like 0.01 °/s/√Hz at 100 Hz, bias 0.3 °/s)."""
+    n, dt = 3000, 0.01
+    gyr = np.radians(0.3) + rng.normal(0.0, np.radians(0.01) * 10.0, (n, 3))
+    acc = np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 0.03, (n, 3))
+    c = v.compare_gyro_with_gravity(gyr, acc, dt)
+    assert c.n_still > 100 and np.degrees(c.still_noise_rad_s_sqrt_hz) == pytest.approx(
+        0.01, rel=0.1
+    )
+    v.check_units(gyr, acc, None, dt_s=dt)
+    with pytest.raises(ValueError, match=r"gyr looks like °/s .*noisy while the accelerometer"):
+        v.check_units(gyr * DEG_PER_RAD, acc, None, dt_s=np.full(n, dt))
+
+
+def test_too_short_or_undecided_recordings_pass(rng):
+    gyr, acc, _, dt = _slow_motion(rng, n=30)
+    assert v.compare_gyro_with_gravity(gyr, acc, dt).n_turning == 0
+    v.check_units(gyr * DEG_PER_RAD, acc, None, dt_s=dt)  # too little to decide
+
+
+def test_broad_excerpt_in_degrees_is_caught(data_dir):
+    from ahrskit.io import load
+
+    rec = load(data_dir / "broad_excerpt.hdf5")
+    dt = 1.0 / rec.rate_hz
+    v.check_units(rec.gyr, rec.acc, rec.mag, dt_s=dt)
+    with pytest.raises(ValueError, match="gyr looks like °/s"):
+        v.check_units(rec.gyr * DEG_PER_RAD, rec.acc, rec.mag, dt_s=dt)
+
+
+def _broad_trials(broad_dir):
+    from ahrskit.io import load
+
+    return [load(p) for p in sorted(broad_dir.iterdir()) if p.suffix in (".hdf5", ".mat")]
+
+
+@pytest.mark.broad
+def test_no_real_broad_trial_in_rad_s_is_refused(broad_dir):
+    for rec in _broad_trials(broad_dir):
+        v.check_units(rec.gyr, rec.acc, rec.mag, dt_s=1.0 / rec.rate_hz)
+
+
+def _first_35_s_in_degrees(broad_dir):
+    from ahrskit.io import load
+
+    rec = load(broad_dir / "02_undisturbed_slow_rotation_B.hdf5")
+    n = int(35 * rec.rate_hz)
+    deg = rec.gyr[:n] * DEG_PER_RAD
+    assert np.abs(deg).max() < v.MAX_GYRO_RAD_S  # the magnitude check alone passes it
+    return deg, rec.acc[:n], rec.mag[:n], rec.rate_hz
+
+
+@pytest.mark.broad
+def test_first_35_s_of_a_broad_trial_in_degrees_is_caught(broad_dir):
+    deg, acc, mag, rate_hz = _first_35_s_in_degrees(broad_dir)
+    with pytest.raises(ValueError, match=r"gyr looks like °/s.*multiply by π/180"):
+        v.check_units(deg, acc, mag, dt_s=1.0 / rate_hz)
+
+
+@pytest.mark.broad
+@pytest.mark.xfail(
+    strict=True,
+    reason="needs ahrskit.estimate to pass its sample periods to check_units (api.py hunk "
+    "in the valid branch's report); remove this marker with that hunk",
+)
+@pytest.mark.parametrize("method", __import__("ahrskit.filters").filters.method_names())
+def test_first_35_s_of_a_broad_trial_in_degrees_raises_for_every_method(broad_dir, method):
+    """The probe: the still start of a BROAD trial in °/s gave 62.4° of error (paper-ekf)."""
+    import ahrskit
+
+    deg, acc, mag, rate_hz = _first_35_s_in_degrees(broad_dir)
+    with pytest.raises(ValueError, match=r"gyr looks like °/s.*multiply by π/180"):
+        ahrskit.estimate(deg, acc, mag, rate_hz=rate_hz, method=method)
+
+
+# --- scalars: rates, parameters, dtypes -----------------------------------------------------
+@pytest.mark.parametrize(
+    ("rate", "match"),
+    [
+        (1e-300, "below any IMU"),
+        (0.01, "below any IMU"),
+        (1e12, "beyond any IMU"),
+        (True, "a number in Hz"),
+        (np.True_, "a number in Hz"),
+        (100 + 0j, "a number in Hz"),
+        ("100", "a number in Hz"),
+        (-5.0, "positive"),
+        (np.nan, "positive"),
+    ],
+)
+def test_rate_outside_what_an_imu_produces_is_refused(rate, match):
+    with pytest.raises(ValueError, match=match):
+        v.check_rate(rate)
+
+
+@pytest.mark.parametrize("rate", [0.1, 100, np.float32(286.0), np.int64(1000), 100_000.0])
+def test_rates_an_imu_produces_are_accepted(rate):
+    assert v.check_rate(rate) == float(rate)
+
+
+@pytest.mark.parametrize("value", [np.float32(0.1), np.float64(2.0), np.int32(3), 1e100])
+def test_check_positive_accepts_numpy_scalars(value):
+    v.check_positive({"tau_s": value})
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [(1e300, "beyond any physical"), (True, "positive finite"), (0.0, "positive finite")],
+)
+def test_check_positive_refuses(value, match):
+    with pytest.raises(ValueError, match=match):
+        v.check_positive({"tau_s": value})
+
+
+@pytest.mark.parametrize("method", ["mekf", "paper-ekf"])
+def test_a_huge_parameter_is_a_value_error_not_an_overflow(method):
+    import ahrskit
+
+    n = 50
+    gyr, acc = np.zeros((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1))
+    name = {"mekf": "gyr_noise_rad_s_sqrt_hz", "paper-ekf": None}[method]
+    if name is None:
+        from ahrskit.filters import get_method, make_params
+
+        p = make_params(get_method(method), None)
+        name = next(
+            f for f, x in vars(p).items() if isinstance(x, float) and not isinstance(x, bool)
+        )
+    with pytest.raises(ValueError, match="beyond any physical"):
+        ahrskit.estimate(gyr, acc, rate_hz=100.0, method=method, **{name: 1e300})
+
+
+@pytest.mark.parametrize(
+    ("x", "match"),
+    [
+        (np.ones((4, 3), complex), "complex"),
+        ([[1 + 1j, 0, 0]], "complex"),
+        (np.ones((4, 3), bool), "boolean"),
+        ([[True, False, True]], "boolean"),
+    ],
+)
+def test_complex_and_boolean_samples_are_refused(x, match):
+    with pytest.raises(ValueError, match=match):
+        v.as_samples(x, "gyr")
+
+
+def test_peak_just_beyond_the_limit_reads_beyond_it():
+    gyr = np.zeros((10, 3))
+    gyr[3, 0] = 35.04
+    with pytest.raises(ValueError, match=r"gyr reaches 35\.04, beyond"):
+        v.check_units(gyr, np.tile([0.0, 0.0, 9.81], (10, 1)), None)
+
+
+@pytest.mark.parametrize(
+    ("scale", "match"),
+    [
+        (10.0, r"mG\? divide by 10"),  # 44.7 µT read in mG: 447
+        (1 / 0.15, r"raw AK8963 counts"),  # 16-bit counts: 298
+        (1000.0, r"nT\? divide by 1000"),
+        (0.01, r"gauss\? multiply by 100"),
+    ],
+)
+def test_magnetometer_unit_slips_are_named(scale, match):
+    n = 100
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1))
+    mag = np.tile([20.0, 0.0, -40.0], (n, 1)) * scale
+    with pytest.raises(ValueError, match=match):
+        v.check_units(np.zeros((n, 3)), acc, mag)

@@ -8,24 +8,40 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ahrskit._jit import njit
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2
+from ahrskit.sample_validity import gyro_clipped, mag_validity
+
+__all__ = [
+    "as_samples",
+    "check_positive",
+    "check_rate",
+    "check_units",
+    "gyro_clipped",
+    "mag_validity",
+    "sample_periods",
+]
 
 #: No MEMS gyro of this class measures beyond ±2000 °/s = 34.9 rad/s; a larger value means °/s.
 MAX_GYRO_RAD_S = 35.0
 #: Median |acc| must lie in this band (m/s²); ~1 means the data are in g.
 ACC_NORM_BAND_M_S2 = (2.0, 40.0)
-#: Median |mag| must lie in this band (µT); the Earth's field is 22–67 µT, gauss gives ~0.5,
-#: nT or raw counts give thousands.
-MAG_NORM_BAND_UT = (2.0, 2000.0)
+#: Median |mag| must lie in this band (µT): the Earth's field is 22–67 µT, plus a board's hard
+#: iron; gauss gives ~0.5, mG 220–670, AK8963 counts 150–450 (16 bit), nT tens of thousands.
+MAG_NORM_BAND_UT = (2.0, 200.0)
 
 
 def as_samples(x: ArrayLike, name: str, n: int | None = None) -> NDArray[np.float64]:
-    """Return ``x`` as a C-contiguous float64 array of shape (N, 3), or raise ``ValueError``."""
+    """Return ``x`` as a C-contiguous float64 array of shape (N, 3), or raise ``ValueError``.
+
+    Real numbers only: complex and boolean input are refused (not silently cast).
+    """
+    _refuse_complex_or_bool(x, name)
     try:
         arr = np.ascontiguousarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -44,6 +60,14 @@ def as_samples(x: ArrayLike, name: str, n: int | None = None) -> NDArray[np.floa
             row = int(np.argwhere(bad)[0, 0])
             raise ValueError(f"{name} contains NaN or inf (first at sample {row})")
     return arr
+
+
+def _refuse_complex_or_bool(x: ArrayLike, name: str) -> None:
+    kind = x.dtype.kind if isinstance(x, np.ndarray) else np.asarray(x).dtype.kind
+    if kind == "c":
+        raise ValueError(f"{name} is complex; samples must be real numbers (take .real?)")
+    if kind == "b":
+        raise ValueError(f"{name} is boolean; samples must be numbers in SI units")
 
 
 #: The unit checks of acc and mag look at the norms of at most this many evenly spaced samples
@@ -97,32 +121,197 @@ def _median_norm_in(x: NDArray[np.float64], band: tuple[float, float]) -> bool:
 
 
 def check_units(
-    gyr: NDArray[np.float64], acc: NDArray[np.float64], mag: NDArray[np.float64] | None
+    gyr: NDArray[np.float64],
+    acc: NDArray[np.float64],
+    mag: NDArray[np.float64] | None,
+    dt_s: float | NDArray[np.float64] | None = None,
 ) -> None:
     """Raise ``ValueError`` when a signal is plainly not in rad/s, m/s² or µT.
 
     Peak |gyr| over all samples; median norms of acc and mag over at most
     :data:`UNIT_CHECK_SAMPLES` evenly spaced samples (cost ~0.3 ns/sample in all). The
     median is tested against its band by counting (median < lo when more than half of the
-    norms are below lo); the median itself is computed only for the error message.
+    norms are below lo); the median itself is computed only for the error message. With the
+    sample periods ``dt_s`` (s, scalar or (N,)), a gyro whose rotation disagrees with the
+    accelerometer's change of gravity direction is caught too
+    (:func:`check_gyro_against_gravity`): °/s on slow motion.
     """
-    if _count_beyond(gyr.reshape(-1), MAX_GYRO_RAD_S):
-        peak = float(np.max(np.abs(gyr)))
-        raise ValueError(
-            f"gyr reaches {peak:.1f}, beyond any MEMS gyro range in rad/s "
-            f"({MAX_GYRO_RAD_S} rad/s = 2000 °/s): is it in °/s? multiply by π/180"
-        )
     if not _median_norm_in(acc, ACC_NORM_BAND_M_S2):
         acc_norm = _median_norm(acc)
         hint = " (looks like g: multiply by 9.80665)" if 0.2 < acc_norm < 4 else ""
         raise ValueError(
             f"acc has median norm {acc_norm:.3g}, expected about {STANDARD_GRAVITY_M_S2} m/s²{hint}"
         )
-    if mag is not None and not _median_norm_in(mag, MAG_NORM_BAND_UT):
+    if dt_s is not None:
+        check_gyro_against_gravity(gyr, acc, dt_s)
+    if _count_beyond(gyr.reshape(-1), MAX_GYRO_RAD_S):
+        peak = float(np.max(np.abs(gyr)))
         raise ValueError(
-            f"mag has median norm {_median_norm(mag):.3g}, expected the Earth's field in µT "
-            "(22–67): gauss × 100 = µT, nT / 1000 = µT"
+            f"gyr reaches {_beyond(peak, MAX_GYRO_RAD_S)}, beyond any MEMS gyro range in rad/s "
+            f"({MAX_GYRO_RAD_S:g} rad/s ≈ 2000 °/s): is it in °/s? multiply by π/180"
         )
+    if mag is not None and not _median_norm_in(mag, MAG_NORM_BAND_UT):
+        raise ValueError(mag_unit_message(_median_norm(mag)))
+
+
+def _beyond(value: float, limit: float) -> str:
+    """``value`` with as many digits as it takes to read larger than ``limit``."""
+    for digits in range(1, 16):
+        text = f"{value:.{digits}f}"
+        if float(text) > limit:
+            return text
+    return repr(value)
+
+
+def mag_unit_message(norm: float) -> str:
+    """What a magnetometer median norm outside :data:`MAG_NORM_BAND_UT` says about its unit."""
+    if norm < MAG_NORM_BAND_UT[0]:
+        guess = "gauss? multiply by 100 (1 G = 100 µT)"
+    elif norm <= 700.0:
+        guess = (
+            "mG? divide by 10 (1 mG = 0.1 µT); or raw AK8963 counts? convert with "
+            "ahrskit.sensors.counts_to_si (0.15 µT per count at 16 bit)"
+        )
+    elif norm <= 10_000.0:
+        guess = "raw counts? convert with ahrskit.sensors.counts_to_si (0.15 or 0.6 µT per count)"
+    else:
+        guess = "nT? divide by 1000 (1 nT = 0.001 µT)"
+    return (
+        f"mag has median norm {norm:.3g}, expected the Earth's field in µT (22–67, up to "
+        f"{MAG_NORM_BAND_UT[1]:g} with hard iron): {guess}"
+    )
+
+
+# --- the gyro's unit from the physics ---------------------------------------------------------
+#: Window of the comparison, s (two blocks of half of it, each of :data:`MOTION_BLOCK_SAMPLES`
+#: samples at least and at most); at most :data:`MOTION_MAX_WINDOWS` windows, evenly spread.
+MOTION_WINDOW_S = 0.4
+MOTION_BLOCK_SAMPLES = (16, 256)
+MOTION_MAX_WINDOWS = 256
+#: A turning window: gravity turned by at least 1° while |acc| stayed within 10 % of its
+#: median (slow motion: gravity dominates the specific force).
+MOTION_MIN_TILT_RAD = math.radians(1.0)
+MOTION_SLOW_ACC_FRACTION = 0.1
+#: A still window: gravity turned by less than 1° and every acc axis has a standard
+#: deviation below this, m/s² (5× the MPU's noise at 300 Hz).
+MOTION_STILL_ACC_STD_M_S2 = 0.25
+#: Fewest windows of a kind for a verdict.
+MOTION_MIN_WINDOWS = 5
+#: Turning windows: the gyro's unit is wrong when the median ratio leaves [1/8, 8].
+MOTION_MAX_RATIO = 8.0
+#: Still windows: no MEMS gyro of this class is noisier than 0.1 °/s/√Hz (MPU6050 0.005,
+#: MPU9250 0.01); a °/s gyro read as rad/s is 57× noisier than it is.
+MAX_GYRO_NOISE_RAD_S_SQRT_HZ = math.radians(0.1)
+_DEG_PER_RAD = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class GravityComparison:
+    """What :func:`compare_gyro_with_gravity` found (NaN where no window decides).
+
+    ``ratio``: median gyro rotation / gravity rotation over ``n_turning`` windows;
+    ``still_noise_rad_s_sqrt_hz``: median gyro white-noise density over ``n_still`` windows
+    in which the accelerometer shows the device still.
+    """
+
+    ratio: float
+    n_turning: int
+    still_noise_rad_s_sqrt_hz: float
+    n_still: int
+
+
+def compare_gyro_with_gravity(
+    gyr: NDArray[np.float64], acc: NDArray[np.float64], dt_s: float | NDArray[np.float64]
+) -> GravityComparison:
+    r"""Compare the gyro with the accelerometer's gravity direction in short windows.
+
+    A window is two consecutive blocks. Gravity's direction :math:`u = \bar a/|\bar a|`
+    (block means, blocks of 0.2 s, 16–256 samples) turns by
+    :math:`\theta_a = \angle(u_1, u_2)`; the gyro predicts
+    :math:`\theta_g = |\varphi \times u_1|`, :math:`\varphi = \sum \omega\,\Delta t`
+    from the middle of block 1 to the middle of block 2 (a turn about gravity leaves
+    :math:`u` alone). Turning windows (:math:`\theta_a \ge 1°`, |acc| within 10 % of its
+    median) give the ratio :math:`\theta_g/\theta_a`: ~1 in rad/s with the right periods,
+    ~57.3 for °/s. Still windows (gravity turned < 1°, every acc axis steadier than
+    0.25 m/s²) give the gyro's
+    noise density :math:`\operatorname{std}(\Delta\omega)/\sqrt 2 \cdot \sqrt{\Delta t}`.
+    """
+    n = gyr.shape[0]
+    dt = np.broadcast_to(np.asarray(dt_s, dtype=np.float64), (n,))
+    median_dt = float(np.median(dt[:: _subsample_step(n)]))
+    block = int(np.clip(round(0.5 * MOTION_WINDOW_S / median_dt), *MOTION_BLOCK_SAMPLES))
+    if n < 2 * block:
+        return GravityComparison(math.nan, 0, math.nan, 0)
+    rows = _window_rows(n, block)
+    a, w = acc[rows], gyr[rows]
+    norms = np.linalg.norm(a, axis=2)
+    g = float(np.median(norms))
+    u1, u2 = _unit(a[:, :block].mean(axis=1)), _unit(a[:, block:].mean(axis=1))
+    tilt = np.arccos(np.clip(np.einsum("ij,ij->i", u1, u2), -1.0, 1.0))
+    mid = slice(block // 2, block // 2 + block)
+    phi = np.einsum("wki,wk->wi", w[:, mid], dt[rows[:, mid]])
+    turn = np.linalg.norm(np.cross(phi, u1), axis=1)
+    turning = np.all(np.abs(norms - g) < MOTION_SLOW_ACC_FRACTION * g, axis=1)
+    turning &= tilt >= MOTION_MIN_TILT_RAD
+    still = np.all(a.std(axis=1) < MOTION_STILL_ACC_STD_M_S2, axis=1)
+    still &= tilt < MOTION_MIN_TILT_RAD
+    noise = np.median(np.diff(w, axis=1).std(axis=1), axis=1) / math.sqrt(2.0)
+    return GravityComparison(
+        float(np.median(turn[turning] / tilt[turning])) if turning.any() else math.nan,
+        int(turning.sum()),
+        float(np.median(noise[still]) * math.sqrt(median_dt)) if still.any() else math.nan,
+        int(still.sum()),
+    )
+
+
+def _window_rows(n: int, block: int) -> NDArray[np.int64]:
+    """Sample indices (W, 2 block) of the windows: every block with the next one, or at most
+    :data:`MOTION_MAX_WINDOWS` such pairs evenly spread over a long recording."""
+    if n // block - 1 <= MOTION_MAX_WINDOWS:
+        starts = np.arange(0, n - 2 * block + 1, block)
+    else:
+        starts = np.linspace(0, n - 2 * block, MOTION_MAX_WINDOWS).astype(np.int64)
+    return starts[:, None] + np.arange(2 * block)
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def check_gyro_against_gravity(
+    gyr: NDArray[np.float64], acc: NDArray[np.float64], dt_s: float | NDArray[np.float64]
+) -> None:
+    """Raise ``ValueError`` when the gyro disagrees with the accelerometer
+    (:func:`compare_gyro_with_gravity`): °/s named with its factor, other ratios as a unit
+    or rate slip."""
+    c = compare_gyro_with_gravity(gyr, acc, dt_s)
+    if c.n_turning >= MOTION_MIN_WINDOWS:
+        _check_ratio(c.ratio)
+    if c.n_still >= MOTION_MIN_WINDOWS and c.still_noise_rad_s_sqrt_hz > (
+        MAX_GYRO_NOISE_RAD_S_SQRT_HZ
+    ):
+        noise_dps = c.still_noise_rad_s_sqrt_hz * _DEG_PER_RAD
+        raise ValueError(
+            f"gyr looks like °/s (read as rad/s, it is {noise_dps:.3g} °/s/√Hz noisy while the "
+            f"accelerometer shows the device still; MEMS gyros: ≤ 0.1): multiply by π/180"
+        )
+
+
+def _check_ratio(ratio: float) -> None:
+    if 1 / MOTION_MAX_RATIO <= ratio <= MOTION_MAX_RATIO:
+        return
+    seen = f"rotation {ratio:.3g}× the accelerometer's"
+    if _DEG_PER_RAD / 3 <= ratio <= _DEG_PER_RAD * 3:
+        raise ValueError(f"gyr looks like °/s ({seen}): multiply by π/180")
+    if ratio > 1:
+        raise ValueError(
+            f"gyr is not in rad/s, or the sample periods are {ratio:.3g}× too long ({seen}): "
+            "convert the gyro to rad/s, check rate_hz / t_s"
+        )
+    raise ValueError(
+        f"gyr is not in rad/s, or the sample periods are {1 / ratio:.3g}× too short ({seen}): "
+        "check rate_hz / t_s (t_s in s), convert the gyro to rad/s"
+    )
 
 
 def sample_periods(n: int, rate_hz: float | None, t_s: ArrayLike | None) -> NDArray[np.float64]:
@@ -150,24 +339,57 @@ def sample_periods(n: int, rate_hz: float | None, t_s: ArrayLike | None) -> NDAr
     return np.concatenate([[first], dt])
 
 
+#: Sample rates an IMU can produce, Hz (a slow logger to a fast MEMS output).
+RATE_BOUNDS_HZ = (0.1, 100_000.0)
+
+
 def check_rate(rate_hz: float) -> float:
-    """Return ``rate_hz`` as a positive finite float, or raise ``ValueError``."""
-    try:
-        rate = float(rate_hz)
-    except (TypeError, ValueError):
-        raise ValueError(f"rate_hz must be a number in Hz; got {rate_hz!r}") from None
+    """Return ``rate_hz`` as a float in :data:`RATE_BOUNDS_HZ`, or raise ``ValueError``."""
+    if not _is_real_number(rate_hz):
+        raise ValueError(f"rate_hz must be a number in Hz; got {rate_hz!r}")
+    rate = float(rate_hz)
     if not np.isfinite(rate) or rate <= 0:
         raise ValueError(f"rate_hz must be positive and finite (Hz); got {rate_hz!r}")
+    lo, hi = RATE_BOUNDS_HZ
+    if rate < lo:
+        raise ValueError(
+            f"rate_hz = {rate:g} Hz is below any IMU's rate ({lo:g} Hz): is it a period in s? "
+            f"give rate_hz = 1 / period (or t_s)"
+        )
+    if rate > hi:
+        raise ValueError(
+            f"rate_hz = {rate:g} Hz is beyond any IMU's rate ({hi:g} Hz): is it in mHz or the "
+            "sample count? give the rate in Hz (or t_s in s)"
+        )
     return rate
+
+
+def _is_real_number(value: object) -> bool:
+    """A Python or numpy integer or float (bool and complex are not)."""
+    if isinstance(value, bool | np.bool_):
+        return False
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return value.dtype.kind in "iuf"
+    return isinstance(value, int | float | np.integer | np.floating)
+
+
+#: Parameters beyond this magnitude are refused: no physical setting of a filter is this
+#: large, and the kernels' coefficients (squares, exponentials) overflow on such numbers.
+MAX_PARAMETER = 1e100
 
 
 def check_positive(values: Mapping[str, object]) -> None:
     """Raise ``ValueError`` naming the first value that is not a positive finite number.
 
     For the parameter dataclasses' ``validate()``: ``values`` maps parameter names (with
-    their units in the name) to values; booleans are not numbers here.
+    their units in the name) to values; booleans are not numbers here, numpy scalars are.
+    Values beyond :data:`MAX_PARAMETER` are refused (they overflow the kernels).
     """
     for name, value in values.items():
-        number = isinstance(value, int | float) and not isinstance(value, bool)
-        if not (number and math.isfinite(value) and value > 0):
+        if not (_is_real_number(value) and math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive finite number; got {value!r}")
+        if float(value) > MAX_PARAMETER:
+            raise ValueError(
+                f"{name} = {value!r} is beyond any physical setting (> {MAX_PARAMETER:g}): "
+                "check its unit"
+            )
