@@ -174,3 +174,13 @@ def test_detect_still_rejects_a_slow_yaw_turn(rng):
 def test_still_limits_are_validated():
     with pytest.raises(ValueError, match="window_s"):
         StillLimits(window_s=0.0)
+
+
+def test_six_positions_in_g_are_named_not_a_good_fit(rng):
+    """The probe: data in g gave "Good fit" with a ×9.81 matrix."""
+    acc, gyr = accel_recording(rng, SIX, np.eye(3))
+    with pytest.raises(ValueError, match=r"looks like g: multiply by 9\.80665"):
+        fit_accelerometer(acc / G, gyr, rate_hz=RATE)
+    means = np.array([p.mean_acc_m_s2 for p in detect_still_poses(acc, gyr, rate_hz=RATE)])
+    with pytest.raises(ValueError, match=r"still poses' mean acc .*looks like g"):
+        fit_accelerometer_poses(means / G)

@@ -21,12 +21,15 @@ from ahrskit.calibration import (
 
 finite = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
 vec3 = arrays(np.float64, 3, elements=finite)
+#: Offsets within what a chip can have (see ahrskit.calibration.sanity).
+gyro_offsets = arrays(np.float64, 3, elements=st.floats(-0.4, 0.4))
+accel_offsets = arrays(np.float64, 3, elements=st.floats(-2.5, 2.5))
 
 
 @st.composite
-def spd_matrices(draw):
-    """Well-conditioned symmetric positive-definite 3×3 matrices (soft iron)."""
-    a = draw(arrays(np.float64, (3, 3), elements=st.floats(-0.3, 0.3)))
+def spd_matrices(draw, spread=0.2):
+    """Well-conditioned symmetric positive-definite 3×3 matrices (eigenvalues ≥ 1 − 3 spread)."""
+    a = draw(arrays(np.float64, (3, 3), elements=st.floats(-spread, spread)))
     return np.eye(3) + 0.5 * (a + a.T)
 
 
@@ -125,7 +128,12 @@ def test_json_round_trip_of_a_full_calibration(tmp_path, rng):
 
 
 @settings(max_examples=40, deadline=None)
-@given(mag=st.one_of(st.none(), mag_calibrations()), b_g=vec3, b_a=vec3, m_a=spd_matrices())
+@given(
+    mag=st.one_of(st.none(), mag_calibrations()),
+    b_g=gyro_offsets,
+    b_a=accel_offsets,
+    m_a=spd_matrices(0.1),
+)
 def test_json_round_trip_property(mag, b_g, b_a, m_a):
     cal = ImuCalibration(gyro_offset_rad_s=b_g, accel_offset_m_s2=b_a, accel_matrix=m_a, mag=mag)
     back = ImuCalibration.from_dict(json.loads(json.dumps(cal.to_dict())))
@@ -228,3 +236,40 @@ def test_estimate_accepts_a_calibration_file(tmp_path, rng):
     drift_cal = abs(cal.euler[-1, 2])
     assert drift_raw > 0.02  # 2 s × 0.015 rad/s of uncorrected yaw rate
     assert drift_cal < 0.2 * drift_raw
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("accel_matrix_unitless", np.diag([1e6, 1.0, 1.0]).tolist(), "accel_matrix_unitless"),
+        ("accel_matrix_unitless", (9.80665 * np.eye(3)).tolist(), r"data in g\?"),
+        ("accel_matrix_unitless", (0.1 * np.eye(3)).tolist(), "far from identity"),
+        ("accel_offset_m_s2", [9.81, 0.0, 0.0], "accel_offset_m_s2"),
+        ("gyro_offset_rad_s", [0.0, 2.0, 0.0], "gyro_offset_rad_s"),
+    ],
+)
+def test_implausible_calibration_json_is_refused_on_load(tmp_path, field, value, match):
+    """The probe: an accelerometer matrix diag(1e6, 1, 1) was applied silently."""
+    doc = ImuCalibration().to_dict()
+    doc[field] = value
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(ValueError, match=match):
+        ImuCalibration.load(path)
+
+
+@pytest.mark.parametrize(
+    ("hard", "soft", "match"),
+    [
+        ([5000.0, 0.0, 0.0], np.eye(3), "hard_iron_ut"),
+        ([0.0, 0.0, 0.0], np.diag([100.0, 1.0, 1.0]), "soft_iron_unitless"),
+        ([0.0, 0.0, 0.0], np.diag([0.01, 1.0, 1.0]), "soft_iron_unitless"),
+    ],
+)
+def test_implausible_magnetometer_calibration_is_refused(hard, soft, match):
+    with pytest.raises(ValueError, match=match):
+        MagCalibration(hard, soft)
+    doc = ImuCalibration().to_dict()
+    doc["mag"] = {"hard_iron_ut": hard, "soft_iron_unitless": np.asarray(soft).tolist()}
+    with pytest.raises(ValueError, match=match):
+        ImuCalibration.from_dict(doc)

@@ -19,6 +19,7 @@ from ahrskit.sample_validity import gyro_clipped, mag_validity
 
 __all__ = [
     "as_samples",
+    "check_acc_units",
     "check_positive",
     "check_rate",
     "check_units",
@@ -136,12 +137,7 @@ def check_units(
     accelerometer's change of gravity direction is caught too
     (:func:`check_gyro_against_gravity`): °/s on slow motion.
     """
-    if not _median_norm_in(acc, ACC_NORM_BAND_M_S2):
-        acc_norm = _median_norm(acc)
-        hint = " (looks like g: multiply by 9.80665)" if 0.2 < acc_norm < 4 else ""
-        raise ValueError(
-            f"acc has median norm {acc_norm:.3g}, expected about {STANDARD_GRAVITY_M_S2} m/s²{hint}"
-        )
+    check_acc_units(acc)
     if dt_s is not None:
         check_gyro_against_gravity(gyr, acc, dt_s)
     if _count_beyond(gyr.reshape(-1), MAX_GYRO_RAD_S):
@@ -152,6 +148,17 @@ def check_units(
         )
     if mag is not None and not _median_norm_in(mag, MAG_NORM_BAND_UT):
         raise ValueError(mag_unit_message(_median_norm(mag)))
+
+
+def check_acc_units(acc: NDArray[np.float64], name: str = "acc") -> None:
+    """Raise ``ValueError`` when the median norm of ``acc`` (N, 3) is not about g in m/s²."""
+    if not _median_norm_in(acc, ACC_NORM_BAND_M_S2):
+        acc_norm = _median_norm(acc)
+        hint = " (looks like g: multiply by 9.80665)" if 0.2 < acc_norm < 4 else ""
+        raise ValueError(
+            f"{name} has median norm {acc_norm:.3g}, expected about {STANDARD_GRAVITY_M_S2} "
+            f"m/s²{hint}"
+        )
 
 
 def _beyond(value: float, limit: float) -> str:

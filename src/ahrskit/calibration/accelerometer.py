@@ -37,7 +37,7 @@ from ahrskit.calibration.quality import (
 )
 from ahrskit.calibration.still import StillLimits, detect_still, runs
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2
-from ahrskit.validation import as_samples, check_rate
+from ahrskit.validation import as_samples, check_acc_units, check_rate
 
 __all__ = [
     "ACCEL_MODELS",
@@ -118,6 +118,7 @@ def detect_still_poses(
         the mean and bias the fit, so keep it small).
     """
     a = as_samples(acc, "acc")
+    check_acc_units(a)
     rate = check_rate(rate_hz)
     if gyr is None:
         g = np.zeros_like(a)
@@ -186,6 +187,7 @@ def fit_accelerometer_poses(
         all with the same axis down).
     """
     mu = as_samples(means, "means")
+    check_acc_units(mu, "the still poses' mean acc")
     if model not in ACCEL_MODELS:
         raise ValueError(f"unknown accelerometer model {model!r}; expected one of {ACCEL_MODELS}")
     g = float(gravity_m_s2)

@@ -46,6 +46,13 @@ from ahrskit.calibration.magnetometer import (
     apply_to_samples,
 )
 from ahrskit.calibration.quality import QualityReport
+from ahrskit.calibration.sanity import (
+    ACCEL_MATRIX_SINGULAR_VALUES,
+    MAX_ACCEL_OFFSET_M_S2,
+    MAX_GYRO_OFFSET_RAD_S,
+    check_matrix_near_identity,
+    check_offset,
+)
 
 __all__ = ["FORMAT", "VERSION", "ImuCalibration", "as_calibration"]
 
@@ -119,6 +126,7 @@ class ImuCalibration:
         set_(self, "gyro_offset_rad_s", _as_vector3(self.gyro_offset_rad_s, "gyro_offset_rad_s"))
         set_(self, "accel_offset_m_s2", _as_vector3(self.accel_offset_m_s2, "accel_offset_m_s2"))
         set_(self, "accel_matrix", _as_matrix3(self.accel_matrix, "accel_matrix"))
+        self._check_plausible()
         if self.mag is not None and not isinstance(self.mag, MagCalibration):
             raise ValueError(f"mag must be a MagCalibration; got {type(self.mag).__name__}")
         if (self.gyro_temp_coeff_rad_s_per_c is None) != (self.gyro_temp_ref_c is None):
@@ -130,6 +138,14 @@ class ImuCalibration:
             set_(self, "gyro_temp_coeff_rad_s_per_c", coeff)
             set_(self, "gyro_temp_ref_c", float(self.gyro_temp_ref_c))
         set_(self, "device", _device_dict(self.device))
+
+    def _check_plausible(self) -> None:
+        """Refuse parameters no MPU could need (:mod:`ahrskit.calibration.sanity`)."""
+        check_offset(self.gyro_offset_rad_s, "gyro_offset_rad_s", MAX_GYRO_OFFSET_RAD_S, "rad/s")
+        check_offset(self.accel_offset_m_s2, "accel_offset_m_s2", MAX_ACCEL_OFFSET_M_S2, "m/s²")
+        check_matrix_near_identity(
+            self.accel_matrix, "accel_matrix_unitless", ACCEL_MATRIX_SINGULAR_VALUES
+        )
 
     # --- building -------------------------------------------------------------------------
     @classmethod

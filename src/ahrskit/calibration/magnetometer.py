@@ -55,7 +55,13 @@ from ahrskit.calibration.quality import (
     other_axes,
     sphere_coverage,
 )
-from ahrskit.validation import MAG_NORM_BAND_UT, as_samples
+from ahrskit.calibration.sanity import (
+    MAX_HARD_IRON_UT,
+    SOFT_IRON_SINGULAR_VALUES,
+    check_matrix_near_identity,
+    check_offset,
+)
+from ahrskit.validation import MAG_NORM_BAND_UT, as_samples, mag_unit_message
 
 __all__ = ["MAG_METHODS", "MagCalibration", "assess_magnetometer", "fit_magnetometer"]
 
@@ -131,6 +137,8 @@ class MagCalibration:
         object.__setattr__(self, "hard_iron_ut", _as_vector3(self.hard_iron_ut, "hard_iron_ut"))
         object.__setattr__(self, "soft_iron", _as_matrix3(self.soft_iron, "soft_iron"))
         object.__setattr__(self, "field_ut", _optional_field(self.field_ut))
+        check_offset(self.hard_iron_ut, "hard_iron_ut", MAX_HARD_IRON_UT, "µT")
+        check_matrix_near_identity(self.soft_iron, "soft_iron_unitless", SOFT_IRON_SINGULAR_VALUES)
 
     @property
     def hard_iron(self) -> NDArray[np.float64]:
@@ -246,10 +254,7 @@ def _check_mag(mag: ArrayLike) -> NDArray[np.float64]:
     norm = float(np.median(np.linalg.norm(m, axis=1)))
     lo, hi = MAG_NORM_BAND_UT
     if not lo <= norm <= hi:
-        raise ValueError(
-            f"mag has median norm {norm:.3g}, expected µT (Earth's field 22–67 µT plus hard "
-            "iron): gauss × 100 = µT, nT / 1000 = µT, raw counts need counts_to_si"
-        )
+        raise ValueError(mag_unit_message(norm))
     return m
 
 
