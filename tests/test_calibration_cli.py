@@ -111,7 +111,7 @@ def test_cli_plots_and_text_report(tmp_path, rng, capsys):
             str(plots),
         ]
     )
-    assert status == 0
+    assert status == 1  # written, but min/max cannot undo the full soft iron: doubtful
     text = capsys.readouterr()
     assert "verdict:" in text.out and "norm_std_percent" in text.out
     assert "warning:" in text.err  # min/max leaves the full soft iron's error: said so
@@ -151,9 +151,9 @@ def test_cli_gyro_on_a_short_still_warns_in_the_report(tmp_path, rng, capsys):
     status = main(
         ["calibrate", str(rec_path), "--kind", "gyro", "--out", str(tmp_path / "g.json"), "--json"]
     )
-    assert status == 0
+    assert status == 1  # written, doubtful: the same rule as for every kind
     doc = json.loads(capsys.readouterr().out)
-    assert doc["quality"]["fit_ok"] is False
+    assert doc["quality"]["fit_ok"] is False and (tmp_path / "g.json").is_file()
     assert any("still" in w for w in doc["warnings"])
     with pytest.warns(CaptureWarning):
         calibrate_recording(rec, "gyro")
@@ -198,3 +198,113 @@ def test_cli_accel_six_positions(tmp_path, rng, capsys):
     cal = as_calibration(out)
     assert np.allclose(cal.accel_offset_m_s2, bias, atol=0.01)
     assert np.allclose(np.diag(cal.accel_matrix), 1 / 1.01, atol=1e-3)
+
+
+def _calibrate(*argv):
+    return main(["calibrate", *map(str, argv)])
+
+
+def test_cli_mag_diagonal_is_accepted_as_documented(tmp_path, rng, capsys):
+    rec_path = write(tmp_path / "tumble.csv", tumble_recording(rng))
+    out = tmp_path / "d.json"
+    status = _calibrate(rec_path, "--kind", "mag", "--method", "diagonal", "--out", out, "--json")
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["quality"]["method"] == "diagonal" and status in (0, 1)
+    assert as_calibration(out).mag.method == "diagonal"
+
+
+def test_one_plane_capture_with_diagonal_is_refused_quoting_no_false_precision(tmp_path, rng):
+    """The probe: one plane with "diagonal" was fitted, its warning quoting ±8.6 µT of
+    hard-iron uncertainty for an actual error of 109 µT."""
+    from ahrskit.calibration import fit_magnetometer
+
+    flat = tumble_recording(rng, planar=True)
+    with pytest.raises(UnfitCaptureError) as err:
+        calibrate_recording(flat, "mag", "diagonal")
+    advice = " ".join(err.value.report.advice)
+    assert "one plane" in advice and "not determined" in advice and "±" not in advice
+    with pytest.warns(CaptureWarning, match="as much as the field itself"):
+        cal = fit_magnetometer(flat.mag, "diagonal", strict=False)
+    assert not cal.report.fit_ok
+    assert cal.report.metrics["hard_iron_std_ut"] == np.inf
+    rec_path = write(tmp_path / "flat.csv", flat)
+    assert (
+        _calibrate(rec_path, "--kind", "mag", "--method", "diagonal", "--out", tmp_path / "x.json")
+        == 2
+    )
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_cli_prints_the_fitted_values(tmp_path, rng, capsys):
+    rec_path = write(tmp_path / "tumble.csv", tumble_recording(rng))
+    assert _calibrate(rec_path, "--kind", "mag", "--out", tmp_path / "a.json") == 0
+    text = capsys.readouterr().out
+    line = next(x for x in text.splitlines() if x.strip().startswith("hard_iron_ut"))
+    printed = np.array(line.split("[")[1].rstrip("]").split(), dtype=float)
+    assert np.allclose(printed, as_calibration(tmp_path / "a.json").mag.hard_iron_ut, atol=1e-5)
+    assert "soft_iron_unitless" in text and "field_ut" in text
+    assert _calibrate(rec_path, "--kind", "mag", "--out", tmp_path / "b.json", "--json") == 0
+    fitted = json.loads(capsys.readouterr().out)["fitted"]
+    assert np.linalg.norm(np.array(fitted["hard_iron_ut"]) - HARD_IRON) < 0.5
+    rec = still_recording(rng)
+    path = tmp_path / "still.csv"
+    from ahrskit.io import open_writer
+
+    with open_writer(path, device=None, rate_hz=RATE) as w:
+        w.append(rec.time_s, rec.gyr, rec.acc)
+    assert _calibrate(path, "--kind", "gyro", "--out", tmp_path / "g.json", "--json") == 0
+    fitted = json.loads(capsys.readouterr().out)["fitted"]
+    assert np.allclose(fitted["gyro_offset_rad_s"], [0.01, -0.02, 0.005], atol=1e-3)
+
+
+def test_cli_one_exit_rule_for_a_doubtful_capture(tmp_path, rng, capsys):
+    """The probe: an "unfit" flat-still accel calibration exited 0, an unfit mag one 2.
+    Now: written and doubtful → 1, for every kind; undetermined → 2, nothing written."""
+    rec = still_recording(rng)
+    shaken = rec.gyr + rng.normal(scale=0.05, size=rec.gyr.shape)  # the device moved
+    path = tmp_path / "shaken.csv"
+    from ahrskit.io import open_writer
+
+    with open_writer(path, device=None, rate_hz=RATE) as w:
+        w.append(rec.time_s, shaken, rec.acc)
+    out = tmp_path / "a.json"
+    assert _calibrate(path, "--kind", "accel", "--method", "mean", "--out", out, "--json") == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["quality"]["fit_ok"] is False and out.is_file()
+
+
+def test_cli_json_with_plot_prints_only_json(tmp_path, rng, capsys):
+    rec = still_recording(rng)
+    path = tmp_path / "still.csv"
+    from ahrskit.io import open_writer
+
+    with open_writer(path, device=None, rate_hz=RATE) as w:
+        w.append(rec.time_s, rec.gyr, rec.acc)
+    argv = (path, "--kind", "gyro", "--out", tmp_path / "g.json", "--plot", tmp_path / "p")
+    assert _calibrate(*argv, "--json") == 0
+    doc = json.loads(capsys.readouterr().out)  # nothing before or after the JSON
+    assert any("magnetometer only" in w for w in doc["warnings"])
+
+
+def test_cli_out_checked_before_work_and_never_overwritten(tmp_path, rng, capsys, monkeypatch):
+    rec_path = write(tmp_path / "tumble.csv", tumble_recording(rng, n=300))
+    import ahrskit.io
+
+    def no_load(path):
+        raise AssertionError("the recording was read before --out was checked")
+
+    monkeypatch.setattr(ahrskit.io, "load", no_load)
+    missing = tmp_path / "no" / "such" / "c.json"
+    assert _calibrate(rec_path, "--kind", "mag", "--out", missing) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert _calibrate(rec_path, "--kind", "mag", "--out", tmp_path) == 2
+    assert "is a folder" in capsys.readouterr().err
+    existing = tmp_path / "mine.json"
+    existing.write_text("yesterday's calibration", encoding="utf-8")
+    assert _calibrate(rec_path, "--kind", "mag", "--out", existing) == 2
+    assert "--force" in capsys.readouterr().err
+    assert existing.read_text(encoding="utf-8") == "yesterday's calibration"
+    monkeypatch.undo()
+    status = _calibrate(rec_path, "--kind", "mag", "--out", existing, "--force", "--json")
+    assert status in (0, 1)
+    assert as_calibration(existing).mag is not None

@@ -380,9 +380,7 @@ def _undetermined(report: QualityReport, lim: MagLimits) -> bool:
     if report.method == "minmax":
         return not mt["axis_range_ratio"] >= lim.min_axis_range_ratio
     determined = mt["condition_number"] <= lim.max_condition_number  # False for NaN
-    if report.method == "ellipsoid":
-        determined = determined and mt["spread_ratio"] >= lim.min_spread_ratio
-    return not determined
+    return not (determined and mt["spread_ratio"] >= lim.min_spread_ratio)
 
 
 def assess_magnetometer(
@@ -471,6 +469,15 @@ def _verdict(mt, method, lim: MagLimits, calibrated, normal, failure, narrow: st
         advice.append(
             f"the samples lie in one plane (rotation about sensor {ax} only): a 3-D fit needs "
             f"rotations about {other_axes(ax)} too (rotate more about {other_axes(ax)[0]})"
+        )
+    elif method == "diagonal" and not mt["spread_ratio"] >= lim.min_spread_ratio:
+        ax = axis_name(normal)
+        mt["hard_iron_std_ut"] = mt["hard_iron_std_percent"] = float("inf")
+        advice.append(
+            f"the samples lie in one plane (rotation about sensor {ax} only): the hard iron "
+            f"along {ax} and the {ax} scale are not determined (one circle fits any of them: "
+            f"the hard iron is uncertain by as much as the field itself); the diagonal fit "
+            f"needs two full turns in two planes (turn about {other_axes(ax)[0]} too)"
         )
     elif method != "minmax" and mt["condition_number"] > lim.max_condition_number:
         advice.append(

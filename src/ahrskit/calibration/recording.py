@@ -16,7 +16,7 @@ __all__ = ["DEFAULT_METHODS", "KIND_METHODS", "calibrate_recording", "recording_
 
 #: Methods accepted for each kind; the first is the default.
 KIND_METHODS = {
-    "mag": ("ellipsoid", "minmax"),
+    "mag": ("ellipsoid", "minmax", "diagonal"),
     "accel": ("ellipsoid", "minmax", "mean"),
     "gyro": ("mean", "minmax"),
 }
@@ -54,9 +54,10 @@ def calibrate_recording(
     kind : {"mag", "accel", "gyro"}
         The sensor.
     method : str, optional
-        ``mag``: ``"ellipsoid"`` (default) or ``"minmax"``; ``accel``: ``"ellipsoid"``
-        (default; six-position / any-orientation still poses), or the paper's flat still
-        offsets ``"minmax"`` / ``"mean"`` (eq. 11–12, device flat face up); ``gyro``:
+        ``mag``: ``"ellipsoid"`` (default), ``"minmax"`` or ``"diagonal"``; ``accel``:
+        ``"ellipsoid"`` (default; six-position / any-orientation still poses), or the
+        paper's flat still offsets ``"minmax"`` / ``"mean"`` (eq. 11–12, device flat face
+        up); ``gyro``:
         ``"mean"`` (default) or ``"minmax"`` over the detected still segments.
     expected_field_ut : float, optional
         ``mag`` only: local field magnitude, µT.
