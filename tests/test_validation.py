@@ -357,3 +357,12 @@ def test_magnetometer_unit_slips_are_named(scale, match):
     mag = np.tile([20.0, 0.0, -40.0], (n, 1)) * scale
     with pytest.raises(ValueError, match=match):
         v.check_units(np.zeros((n, 3)), acc, mag)
+
+
+def test_live_param_with_a_misspelled_method_is_refused():
+    """The probe: ``live --param mkef.x=1`` was silently ignored."""
+    from ahrskit.cli import live
+
+    with pytest.raises(ValueError, match=r"no method 'mkef'; known methods: .*mekf"):
+        live.method_overrides("mekf", ["mkef.gyr_noise_rad_s_sqrt_hz=1"])
+    assert live.method_overrides("mekf", ["paper-ekf.sigma_gyr=0.5"]) == {}

@@ -45,13 +45,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def method_overrides(method: str, items: list[str]) -> dict[str, Any]:
-    """Parameters of ``method`` from ``--param M.name=value`` items (others are ignored)."""
+    """Parameters of ``method`` from ``--param M.name=value`` items (those of another known
+    method are ignored; an unknown method name is a ``ValueError`` naming the known ones)."""
+    from ahrskit.filters import method_names
+
     params: dict[str, Any] = {}
     for item in items or []:
         key, sep, value = item.partition("=")
         m, dot, name = key.rpartition(".")
         if not sep or not dot or not name:
             raise ValueError(f"bad --param {item!r}; expected METHOD.name=value")
+        if m not in method_names():
+            raise ValueError(
+                f"--param {item!r}: no method {m!r}; known methods: {', '.join(method_names())}"
+            )
         if m != method:
             continue
         try:
