@@ -15,7 +15,8 @@ parameters, needs ≥ 9 poses), ``"auto"`` (full when there are ≥ 9 poses and 
 well conditioned, else diagonal).
 
 Poses are found automatically (:func:`detect_still_poses`): still runs (see
-:mod:`ahrskit.calibration.still`) whose mean directions differ by more than
+:mod:`ahrskit.calibration.still`; spike rows left out and counted in the report's
+``n_rejected_rows``) whose mean directions differ by more than
 ``min_separation_rad`` (5°) are distinct poses; closer runs are one pose revisited, averaged.
 """
 
@@ -35,7 +36,7 @@ from ahrskit.calibration.quality import (
     QualityReport,
     UnfitCaptureError,
 )
-from ahrskit.calibration.still import StillLimits, detect_still, runs
+from ahrskit.calibration.still import StillLimits, detect_still_rows, runs
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2
 from ahrskit.validation import as_samples, check_acc_units, check_rate
 
@@ -117,6 +118,11 @@ def detect_still_poses(
         pose revisited and are averaged (averaging truly different directions would shorten
         the mean and bias the fit, so keep it small).
     """
+    return _detect_poses(acc, gyr, rate_hz, limits, min_separation_rad)[0]
+
+
+def _detect_poses(acc, gyr, rate_hz, limits, min_separation_rad) -> tuple[list[StillPose], int]:
+    """:func:`detect_still_poses` and the number of spike rows left out of the poses."""
     a = as_samples(acc, "acc")
     check_acc_units(a)
     rate = check_rate(rate_hz)
@@ -124,7 +130,7 @@ def detect_still_poses(
         g = np.zeros_like(a)
     else:
         g = as_samples(gyr, "gyr", a.shape[0])
-    mask = detect_still(g, a, rate, limits)
+    mask, rejected = detect_still_rows(g, a, rate, limits)
     poses: list[StillPose] = []
     cos_sep = np.cos(min_separation_rad)
     for start, stop in runs(mask):
@@ -139,7 +145,7 @@ def detect_still_poses(
                 break
         else:
             poses.append(StillPose(mean, n, ((start, stop),)))
-    return poses
+    return poses, rejected
 
 
 def _residual(p, means, model, g):
@@ -224,9 +230,7 @@ def fit_accelerometer(
     (:func:`fit_accelerometer_poses`). Parameters as there; ``acc`` (N, 3) m/s², ``gyr``
     (N, 3) rad/s, ``rate_hz`` Hz.
     """
-    poses = detect_still_poses(
-        acc, gyr, rate_hz=rate_hz, limits=limits, min_separation_rad=min_separation_rad
-    )
+    poses, rejected = _detect_poses(acc, gyr, rate_hz, limits, min_separation_rad)
     if not poses:
         report = QualityReport(
             "accel",
@@ -241,9 +245,9 @@ def fit_accelerometer(
         )
         raise UnfitCaptureError(report)
     means = np.array([p.mean_acc_m_s2 for p in poses])
-    return fit_accelerometer_poses(
-        means, model=model, gravity_m_s2=gravity_m_s2, poses=tuple(poses)
-    )
+    cal = fit_accelerometer_poses(means, model=model, gravity_m_s2=gravity_m_s2, poses=tuple(poses))
+    cal.report.metrics["n_rejected_rows"] = float(rejected)
+    return cal
 
 
 def _missing_orientations(means: NDArray[np.float64]) -> list[str]:

@@ -21,7 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ahrskit.calibration.quality import CaptureWarning, QualityReport, UnfitCaptureError
-from ahrskit.calibration.still import StillLimits, detect_still, runs
+from ahrskit.calibration.robust import spike_rows
+from ahrskit.calibration.still import StillLimits, detect_still_rows, runs
 from ahrskit.validation import as_samples, check_rate
 
 __all__ = ["GYRO_METHODS", "GyroCalibration", "fit_gyro_bias", "noise_density"]
@@ -119,7 +120,9 @@ def fit_gyro_bias(
     method : {"mean", "minmax"}
         Bias as the mean of the still samples, or the paper's (max + min)/2 (eq. 11).
     still : array (N,) bool, optional
-        Use these samples instead of detecting still segments.
+        Use these samples instead of detecting still segments (spike rows are still left
+        out: :mod:`ahrskit.calibration.robust`; their count is the report's
+        ``n_rejected_rows``).
     temperature_c : array (N,), optional
         Chip temperature, °C: fits the slope when it spans at least 2 °C.
     limits : StillLimits, optional
@@ -137,7 +140,7 @@ def fit_gyro_bias(
     rate = check_rate(rate_hz)
     if method not in GYRO_METHODS:
         raise ValueError(f"unknown gyro method {method!r}; expected one of {GYRO_METHODS}")
-    mask = _still_mask(g, a, rate, still, limits)
+    mask, rejected = _still_mask(g, a, rate, still, limits)
     temps = _temperatures(temperature_c, g.shape[0])
     segments = runs(mask)
     n_still = int(mask.sum())
@@ -161,18 +164,21 @@ def fit_gyro_bias(
         bias, coeff, ref = _temperature_fit(gs, temps[mask])
     density = noise_density(g, rate, segments)
     report = _report(g, gs, mask, rate, method, density, temps, coeff, min_still_s)
+    report.metrics["n_rejected_rows"] = float(rejected)
     if not report.fit_ok:
         warnings.warn(f"{report.verdict} {' '.join(report.advice)}", CaptureWarning, stacklevel=2)
     return GyroCalibration(bias, density, coeff, ref, mask, report)
 
 
-def _still_mask(g, a, rate, still, limits) -> NDArray[np.bool_]:
+def _still_mask(g, a, rate, still, limits) -> tuple[NDArray[np.bool_], int]:
+    """The still samples without spike rows, and the number of spike rows left out."""
     if still is None:
-        return detect_still(g, a, rate, limits)
+        return detect_still_rows(g, a, rate, limits)
     mask = np.asarray(still).astype(bool).reshape(-1)
     if mask.shape != (g.shape[0],):
         raise ValueError(f"still must have shape ({g.shape[0]},); got {np.shape(still)}")
-    return mask
+    spikes = mask & (spike_rows(g) if a is None else spike_rows(g, a))
+    return mask & ~spikes, int(spikes.sum())
 
 
 def _temperatures(temperature_c, n: int) -> NDArray[np.float64] | None:

@@ -14,8 +14,10 @@ then 20 s about Y.
   min/max soft-iron scale :math:`s_i = \bar r / r_i` with :math:`\bar r = (r_x + r_y + r_z)/3`,
   so that every axis spans the same range :math:`\pm\bar r`.
 
-``method="mean"`` replaces (max + min)/2 of the still capture by the mean (more robust to a
-single spike; the paper's choice is the default).
+``method="mean"`` replaces (max + min)/2 of the still capture by the mean (the paper's choice
+is the default). Either way spike rows (a corrupt sample far from its neighbours,
+:mod:`ahrskit.calibration.robust`) are left out first and counted in the still report's
+``n_rejected_rows``.
 
 Checks (each issues a :class:`CaptureWarning`, thresholds in :class:`CaptureLimits`): the device
 moved during the still capture (gyro or accelerometer-norm spread), it was not flat face up, a
@@ -35,6 +37,7 @@ from numpy.typing import NDArray
 from ahrskit.calibration.imu import ImuCalibration
 from ahrskit.calibration.magnetometer import fit_magnetometer
 from ahrskit.calibration.quality import CaptureWarning, MagLimits, QualityReport
+from ahrskit.calibration.robust import spike_rows
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2
 from ahrskit.validation import as_samples, check_rate
 
@@ -134,6 +137,7 @@ def _rate_of(obj: Any) -> float | None:
 def _offset(x: NDArray[np.float64], method: str) -> NDArray[np.float64]:
     if method not in OFFSET_METHODS:
         raise ValueError(f"unknown offset method {method!r}; expected one of {OFFSET_METHODS}")
+    x = x[~spike_rows(x)]  # a corrupt row moves a min, a max and a mean
     if method == "mean":
         return x.mean(axis=0)
     return 0.5 * (x.max(axis=0) + x.min(axis=0))
@@ -158,13 +162,16 @@ def check_still_capture(gyr: Any, acc: Any, limits: CaptureLimits | None = None)
     lim = limits if limits is not None else CaptureLimits()
     g = as_samples(gyr, "gyr")
     a = as_samples(acc, "acc", g.shape[0])
+    spikes = spike_rows(g, a)
+    g, a = g[~spikes], a[~spikes]
     gyr_std = float(np.max(np.std(g, axis=0)))
     norm = np.linalg.norm(a, axis=1)
     acc_std = float(np.std(norm))
     mean = a.mean(axis=0)
     tilt = float(np.arccos(np.clip(mean[2] / np.linalg.norm(mean), -1.0, 1.0)))
     metrics = {
-        "n_samples": float(g.shape[0]),
+        "n_samples": float(g.shape[0] + spikes.sum()),
+        "n_rejected_rows": float(spikes.sum()),
         "gyr_std_rad_s": gyr_std,
         "acc_norm_std_m_s2": acc_std,
         "tilt_rad": tilt,
