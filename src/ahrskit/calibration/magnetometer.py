@@ -55,7 +55,13 @@ from ahrskit.calibration.quality import (
     other_axes,
     sphere_coverage,
 )
-from ahrskit.validation import MAG_NORM_BAND_UT, as_samples
+from ahrskit.calibration.sanity import (
+    MAX_HARD_IRON_UT,
+    SOFT_IRON_SINGULAR_VALUES,
+    check_matrix_near_identity,
+    check_offset,
+)
+from ahrskit.validation import MAG_NORM_BAND_UT, as_samples, mag_unit_message
 
 __all__ = ["MAG_METHODS", "MagCalibration", "assess_magnetometer", "fit_magnetometer"]
 
@@ -131,6 +137,8 @@ class MagCalibration:
         object.__setattr__(self, "hard_iron_ut", _as_vector3(self.hard_iron_ut, "hard_iron_ut"))
         object.__setattr__(self, "soft_iron", _as_matrix3(self.soft_iron, "soft_iron"))
         object.__setattr__(self, "field_ut", _optional_field(self.field_ut))
+        check_offset(self.hard_iron_ut, "hard_iron_ut", MAX_HARD_IRON_UT, "µT")
+        check_matrix_near_identity(self.soft_iron, "soft_iron_unitless", SOFT_IRON_SINGULAR_VALUES)
 
     @property
     def hard_iron(self) -> NDArray[np.float64]:
@@ -246,10 +254,7 @@ def _check_mag(mag: ArrayLike) -> NDArray[np.float64]:
     norm = float(np.median(np.linalg.norm(m, axis=1)))
     lo, hi = MAG_NORM_BAND_UT
     if not lo <= norm <= hi:
-        raise ValueError(
-            f"mag has median norm {norm:.3g}, expected µT (Earth's field 22–67 µT plus hard "
-            "iron): gauss × 100 = µT, nT / 1000 = µT, raw counts need counts_to_si"
-        )
+        raise ValueError(mag_unit_message(norm))
     return m
 
 
@@ -375,9 +380,7 @@ def _undetermined(report: QualityReport, lim: MagLimits) -> bool:
     if report.method == "minmax":
         return not mt["axis_range_ratio"] >= lim.min_axis_range_ratio
     determined = mt["condition_number"] <= lim.max_condition_number  # False for NaN
-    if report.method == "ellipsoid":
-        determined = determined and mt["spread_ratio"] >= lim.min_spread_ratio
-    return not determined
+    return not (determined and mt["spread_ratio"] >= lim.min_spread_ratio)
 
 
 def assess_magnetometer(
@@ -466,6 +469,15 @@ def _verdict(mt, method, lim: MagLimits, calibrated, normal, failure, narrow: st
         advice.append(
             f"the samples lie in one plane (rotation about sensor {ax} only): a 3-D fit needs "
             f"rotations about {other_axes(ax)} too (rotate more about {other_axes(ax)[0]})"
+        )
+    elif method == "diagonal" and not mt["spread_ratio"] >= lim.min_spread_ratio:
+        ax = axis_name(normal)
+        mt["hard_iron_std_ut"] = mt["hard_iron_std_percent"] = float("inf")
+        advice.append(
+            f"the samples lie in one plane (rotation about sensor {ax} only): the hard iron "
+            f"along {ax} and the {ax} scale are not determined (one circle fits any of them: "
+            f"the hard iron is uncertain by as much as the field itself); the diagonal fit "
+            f"needs two full turns in two planes (turn about {other_axes(ax)[0]} too)"
         )
     elif method != "minmax" and mt["condition_number"] > lim.max_condition_number:
         advice.append(
