@@ -1,8 +1,13 @@
-"""estimate_many: local processes (spawn) and any Executor give the serial results."""
+"""estimate_many: the default decides, the shared pool and any Executor give the serial
+results bit for bit, failures are per item, and it runs from ``-c`` and standard input."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,7 +15,10 @@ import pytest
 import ahrskit
 from ahrskit import io
 from ahrskit.io.recording import Recording
-from ahrskit.parallel import available_cpus, estimate_many, run_tasks
+from ahrskit.parallel import BatchError, ItemFailure, cost, estimate_many, shutdown_pool
+from ahrskit.parallel.pool import current_pool
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +37,13 @@ def recordings():
     return parts
 
 
+@pytest.fixture
+def no_pool():
+    shutdown_pool()
+    yield
+    shutdown_pool()
+
+
 def _serial(recordings, method, **params):
     return [
         ahrskit.estimate(r.gyr, r.acc, r.mag, **r.timing(), method=method, **params)
@@ -41,11 +56,39 @@ def _same(a, b):
     for x, y in zip(a, b, strict=True):
         assert x.method == y.method and x.params == y.params
         assert np.array_equal(x.quat, y.quat)
+        assert x.diagnostics.keys() == y.diagnostics.keys()
+        assert all(np.array_equal(x.diagnostics[k], y.diagnostics[k]) for k in x.diagnostics)
 
 
-def test_local_processes_equal_serial(recordings):
-    got = estimate_many(recordings, method="vqf", tau_acc_s=2.0)  # spawn pool, 2 workers
-    _same(got, _serial(recordings, "vqf", tau_acc_s=2.0))
+def test_shared_pool_equals_serial_and_is_reused(recordings, no_pool):
+    got = estimate_many(recordings, method="paper-ekf", jobs=2)
+    _same(got, _serial(recordings, "paper-ekf"))
+    pool = current_pool()
+    assert pool is not None and pool.workers == 1
+    again = estimate_many(recordings[::-1], method="paper-ekf", jobs=2)
+    assert current_pool() is pool  # started once, reused
+    _same(again, _serial(recordings[::-1], "paper-ekf"))
+
+
+def test_small_batch_runs_here_without_a_pool(recordings, no_pool):
+    got = estimate_many(recordings, method="paper-ekf")  # ~2000 samples: a loop wins
+    assert current_pool() is None
+    _same(got, _serial(recordings, "paper-ekf"))
+
+
+def test_recordings_from_files_go_by_path_and_changes_are_kept(data_dir, tmp_path, no_pool):
+    import shutil
+
+    paths = [tmp_path / f"t{k}.hdf5" for k in range(3)]
+    for p in paths:
+        shutil.copy(data_dir / "broad_excerpt.hdf5", p)
+    recs = [io.load(p) for p in paths]
+    recs[1].gyr[100:200] += 0.01  # changed in place after loading: the file is not it
+    expected = _serial(recs, "mekf")
+    _same(estimate_many(recs, method="mekf", jobs=2), expected)
+    _same(estimate_many([str(p) for p in paths[:1]] + recs[1:], method="mekf", jobs=2),
+          expected[:1] + expected[1:])  # fmt: skip
+    assert not np.array_equal(expected[0].quat, expected[1].quat)
 
 
 def test_any_executor_is_accepted(recordings):
@@ -66,6 +109,24 @@ def test_dask_executor_equals_serial(recordings):
     _same(got, _serial(recordings, "vqf"))
 
 
+def test_one_bad_recording_is_named_and_the_others_kept(recordings, tmp_path, no_pool):
+    bad = tmp_path / "broken.hdf5"
+    bad.write_bytes(b"not hdf5 at all")
+    items = [recordings[0], bad, recordings[2]]
+    seen = []
+    with pytest.raises(BatchError, match=r"1 of 3 items failed:\n  .*broken\.hdf5: ValueError"):
+        estimate_many(items, method="mekf", jobs=2, progress=lambda d, t: seen.append((d, t)))
+    assert seen == [(1, 3), (2, 3), (3, 3)]
+    kept = estimate_many(items, method="mekf", errors="keep", jobs=1)
+    assert isinstance(kept[1], ItemFailure) and kept[1].index == 1
+    assert "broken.hdf5" in str(kept[1]) and "not a readable HDF5" in kept[1].error
+    _same([kept[0], kept[2]], _serial([recordings[0], recordings[2]], "mekf"))
+    try:
+        estimate_many(items, method="mekf", jobs=1)
+    except BatchError as exc:
+        assert exc.results[0].quat.shape == (700, 4) and exc.failures == [kept[1]]
+
+
 def test_bad_inputs_fail_before_any_work(recordings):
     with pytest.raises(ValueError, match="unknown method"):
         estimate_many(recordings, method="no-such-method")
@@ -73,17 +134,61 @@ def test_bad_inputs_fail_before_any_work(recordings):
         estimate_many(recordings, method="vqf", tauAcc=1.0)
     with pytest.raises(ValueError, match=r"recordings\[1\] is a dict"):
         estimate_many([recordings[0], {}], method="vqf")
+    with pytest.raises(ValueError, match="errors must be"):
+        estimate_many(recordings, errors="ignore")
 
 
-def _square(x):
-    return x * x
+def test_cost_model_prefers_a_loop_for_small_work_and_the_pool_for_large():
+    assert not cost.plan([1000] * 10, ["mekf"] * 10, 2, start="fork").parallel
+    big = cost.plan([10**6] * 10, ["mekf"] * 10, 2, start="fork")
+    assert big.parallel and big.pool_s < 0.6 * big.serial_s
+    # one huge item cannot be shared; spawning costs more than forking
+    assert not cost.plan([10**7, 1000], ["mekf"] * 2, 2, start="warm").parallel
+    spawn = cost.plan([10**5] * 4, ["mekf"] * 4, 2, start="spawn")
+    warm = cost.plan([10**5] * 4, ["mekf"] * 4, 2, start="warm")
+    assert spawn.start_s > warm.start_s == 0.0 and not spawn.parallel
+    assert not cost.plan([10**6] * 4, ["mekf"] * 4, 2, start="none").parallel
 
 
-def test_run_tasks_keeps_order_and_reports_progress():
-    done = []
-    with ThreadPoolExecutor(3) as pool:
-        out = run_tasks(_square, [(k,) for k in range(20)], pool, on_done=done.append)
-    assert out == [k * k for k in range(20)]
-    assert sorted(done) == list(range(20))
-    assert run_tasks(_square, [(3,), (4,)], jobs=1) == [9, 16]
-    assert available_cpus() >= 1
+SCRIPT = """
+import threading
+import numpy as np
+import ahrskit
+from ahrskit import io
+from ahrskit.io.recording import Recording
+from ahrskit.parallel.pool import current_pool
+rec = io.load({path!r})
+recs = [Recording(gyr=rec.gyr[a:a + 800], acc=rec.acc[a:a + 800], mag=rec.mag[a:a + 800],
+                  rate_hz=rec.rate_hz) for a in (0, 600, 1200)]
+if {with_thread}:
+    stop = threading.Event()
+    threading.Thread(target=stop.wait, daemon=True).start()
+got = ahrskit.estimate_many(recs, method="paper-ekf", jobs=2)
+ref = [ahrskit.estimate(r.gyr, r.acc, r.mag, rate_hz=r.rate_hz) for r in recs]
+assert all(np.array_equal(a.quat, b.quat) for a, b in zip(got, ref))
+pool = current_pool()
+print("OK", None if pool is None else pool.method)
+"""
+
+
+def _python(args, stdin=None):
+    proc = subprocess.run(
+        [sys.executable, *args], input=stdin, capture_output=True, text=True, timeout=300,
+        cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("with_thread", [False, True])
+def test_from_standard_input(data_dir, with_thread):
+    script = SCRIPT.format(path=str(data_dir / "broad_excerpt.hdf5"), with_thread=with_thread)
+    out = _python(["-"], stdin=script)
+    # a fork needs no __main__; with another thread running, spawn cannot re-import
+    # <stdin>, so the batch runs here
+    assert out == ("OK None" if with_thread else "OK fork")
+
+
+def test_from_a_command_string(data_dir):
+    script = SCRIPT.format(path=str(data_dir / "broad_excerpt.hdf5"), with_thread=True)
+    assert _python(["-c", textwrap.dedent(script)]) == "OK spawn"

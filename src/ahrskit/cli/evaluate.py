@@ -63,10 +63,30 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def add_parallel_arguments(p: argparse.ArgumentParser) -> None:
     """``--jobs N`` (local processes) and ``--dask ADDRESS`` (a Dask scheduler)."""
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--jobs",
+        type=parse_jobs,
+        default=None,
+        metavar="N",
+        help="processes computing (default auto: a loop when the work is small, "
+        "else all cores; 1: no worker processes)",
+    )
     p.add_argument(
         "--dask", metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS (tcp://host:port)"
     )
+
+
+def parse_jobs(text: str) -> int | None:
+    """``--jobs``: a positive integer or ``auto`` (None)."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        jobs = int(text)
+    except ValueError:
+        jobs = 0
+    if jobs < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or auto; got {text!r}")
+    return jobs
 
 
 def executor_for(args):
@@ -196,24 +216,47 @@ def evaluate_trials(
     jobs: int | None = None,
     executor=None,
     progress: bool = True,
-) -> dict[str, dict[str, dict[str, Any]]]:
-    """``{trial: {method: errors}}`` for every (trial, method), in parallel."""
-    from ahrskit.parallel import evaluate_task, run_tasks
+) -> tuple[dict[str, dict[str, dict[str, Any]]], list]:
+    """``({trial: {method: errors}}, failures)`` for every (trial, method), in parallel.
+
+    A (trial, method) that raises is left out of the results and listed in ``failures``
+    (:class:`ahrskit.parallel.ItemFailure`, named ``trial file [method]``).
+    """
+    from ahrskit.parallel import ItemFailure, evaluate_task, run_batch
+    from ahrskit.parallel.tasks import FILE_BYTES_PER_SAMPLE
 
     stems = [p.stem for p in paths]
     if len(set(stems)) != len(stems):
         raise ValueError(f"two trials share a name: {sorted(stems)}")
     tasks = [(str(p), m, params.get(m, {}), want_series) for p in paths for m in methods]
     with ProgressBar(progress, len(tasks), "evaluating") as advance:
-        results = run_tasks(evaluate_task, tasks, executor, jobs=jobs, on_done=advance)
+        results = run_batch(
+            evaluate_task, tasks,
+            names=[f"{p} [{m}]" for p, m, _, _ in tasks],
+            sizes=[_file_size(p) // FILE_BYTES_PER_SAMPLE for p, _, _, _ in tasks],
+            method=[m.partition(":")[0] for _, m, _, _ in tasks],
+            jobs=jobs, executor=executor, progress=advance,
+            result_bytes_per_sample=100 if want_series else 0,
+        )  # fmt: skip
     out: dict[str, dict[str, dict[str, Any]]] = {}
+    failures = []
     for (path, method, _, _), res in zip(tasks, results, strict=True):
-        out.setdefault(Path(path).stem, {})[method] = res
-    return out
+        if isinstance(res, ItemFailure):
+            failures.append(res)
+        else:
+            out.setdefault(Path(path).stem, {})[method] = res
+    return out, failures
+
+
+def _file_size(path: str) -> int:
+    try:
+        return Path(path).stat().st_size
+    except OSError:
+        return 0
 
 
 class ProgressBar:
-    """A rich progress bar on stderr (or nothing); yields ``advance(index)``."""
+    """A rich progress bar on stderr (or nothing); yields ``advance(done, total)``."""
 
     def __init__(self, enabled: bool, total: int, label: str) -> None:
         self.enabled, self.total, self.label = enabled, total, label
@@ -221,14 +264,21 @@ class ProgressBar:
 
     def __enter__(self):
         if not self.enabled:
-            return lambda i: None
+            return lambda done, total: None
         from rich.console import Console
         from rich.progress import Progress
 
-        self._bar = Progress(console=Console(stderr=True), transient=True)
-        self._bar.start()
-        task = self._bar.add_task(self.label, total=self.total)
-        return lambda i: self._bar.advance(task)
+        # no refresh thread (redrawn on each step): a process with one thread can fork
+        bar = self._bar = Progress(console=Console(stderr=True), transient=True,
+                                   auto_refresh=False)
+        bar.start()
+        task = bar.add_task(self.label, total=self.total)
+
+        def advance(done: int, total: int | None) -> None:
+            bar.update(task, completed=done, total=total)
+            bar.refresh()
+
+        return advance
 
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
@@ -245,40 +295,54 @@ def summarize(
         t: {m: {k: float(e[k]) for k in METRIC_KEYS} for m, e in res.items()}
         for t, res in per_trial.items()
     }
-    methods = list(next(iter(trials.values())).keys()) if trials else []
+    methods = list(dict.fromkeys(m for res in trials.values() for m in res))
     by_group: dict[str, dict[str, dict[str, float]]] = {}
-    for m in methods:
-        per_method = {t: trials[t][m] for t in trials}
+    mean: dict[str, dict[str, float]] = {}
+    for m in methods:  # over the trials where m ran (all of them unless one failed)
+        per_method = {t: trials[t][m] for t in trials if m in trials[t]}
         for group, means in group_means(per_method, groups).items():
             by_group.setdefault(group, {})[m] = means
-    mean = {
-        m: {k: sum(trials[t][m][k] for t in trials) / len(trials) for k in METRIC_KEYS}
-        for m in methods
-    }
+        mean[m] = {k: sum(e[k] for e in per_method.values()) / len(per_method)
+                   for k in METRIC_KEYS}
     return {"trials": trials, "groups": by_group, "mean": mean}
 
 
 def markdown_table(doc: dict[str, Any]) -> str:
-    """Group means and the overall mean as a Markdown table (total / heading / inclination)."""
+    """Per-trial and per-group tables (and the mean) in Markdown, the best method of each
+    row in bold for each of total / heading / inclination."""
     methods = list(doc["mean"])
-    lines = [
-        "| group | " + " | ".join(methods) + " |",
-        "| --- | " + " | ".join("---:" for _ in methods) + " |",
-    ]
-
-    def cells(values: dict[str, dict[str, float]]) -> str:
-        return " | ".join(
-            " / ".join(f"{values[m][k]:.2f}" for k in METRIC_KEYS) if m in values else "–"
-            for m in methods
-        )
-
-    for group, values in doc["groups"].items():
-        lines.append(f"| {group} | {cells(values)} |")
     n = len(doc["trials"])
-    lines.append(f"| **mean ({n} trials)** | {cells(doc['mean'])} |")
-    lines.append("")
-    lines.append("RMSE in degrees: total / heading / inclination (BROAD metrics).")
-    return "\n".join(lines)
+    rows = [
+        ("trial", list(doc["trials"].items())),
+        ("group", [*doc["groups"].items(), (f"**mean ({n} trials)**", doc["mean"])]),
+    ]
+    blocks = []
+    for label, entries in rows:
+        lines = [
+            f"| {label} | " + " | ".join(methods) + " |",
+            "| --- | " + " | ".join("---:" for _ in methods) + " |",
+        ]
+        lines += [f"| {name} | {_marked_cells(values, methods)} |" for name, values in entries]
+        blocks.append("\n".join(lines))
+    blocks.append(
+        "RMSE in degrees: total / heading / inclination (BROAD metrics); "
+        "bold: the best of the row."
+    )
+    return "\n\n".join(blocks)
+
+
+def _marked_cells(values: dict[str, dict[str, float]], methods: Sequence[str]) -> str:
+    best = {
+        k: min((values[m][k] for m in methods if m in values), default=None) for k in METRIC_KEYS
+    }
+
+    def number(m: str, k: str) -> str:
+        text = f"{values[m][k]:.2f}"
+        return f"**{text}**" if len(values) > 1 and text == f"{best[k]:.2f}" else text
+
+    return " | ".join(
+        " / ".join(number(m, k) for k in METRIC_KEYS) if m in values else "–" for m in methods
+    )
 
 
 def print_tables(doc: dict[str, Any]) -> None:
@@ -344,10 +408,14 @@ def run(args) -> int:
             params.setdefault(method, {})["calibration"] = str(Path(args.calibration).resolve())
     groups = load_groups(paths, args.trials_json)
     with executor_for(args) as executor:
-        per_trial = evaluate_trials(
+        per_trial, failures = evaluate_trials(
             paths, methods, params, want_series=bool(args.plot), jobs=args.jobs, executor=executor
         )
+    if not per_trial:
+        raise ValueError("every trial failed:\n" + "\n".join(f"  {f}" for f in failures))
     doc = summarize(per_trial, groups)
+    if failures:
+        doc["failed"] = [{"item": f.name, "error": f.error} for f in failures]
     if args.save:
         Path(args.save).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     if args.json:
@@ -359,4 +427,15 @@ def run(args) -> int:
     if args.plot:
         files = write_plots(Path(args.plot), per_trial, doc)
         print(f"wrote {len(files)} figures to {args.plot}", file=sys.stderr)
-    return 0
+    return report_failures("evaluate", failures, len(paths) * len(methods))
+
+
+def report_failures(command: str, failures: Sequence, total: int) -> int:
+    """Name each failed item on stderr; the exit code (1 if any failed, else 0)."""
+    if not failures:
+        return 0
+    print(f"ahrskit {command}: {len(failures)} of {total} failed (the others are kept):",
+          file=sys.stderr)
+    for f in failures:
+        print(f"  {f}", file=sys.stderr)
+    return 1

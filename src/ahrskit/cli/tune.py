@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ahrskit.cli.evaluate import add_parallel_arguments
+from ahrskit.cli.evaluate import add_parallel_arguments, report_failures
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -187,20 +187,6 @@ def coordinate_search(
     return best, best_score, history
 
 
-class _shutdown:
-    """Context manager shutting an executor (or None) down."""
-
-    def __init__(self, executor) -> None:
-        self.executor = executor
-
-    def __enter__(self):
-        return self.executor
-
-    def __exit__(self, *exc: object) -> None:
-        if self.executor is not None:
-            self.executor.shutdown(cancel_futures=True)
-
-
 def command_line(args) -> str:
     """The ``ahrskit tune`` command reproducing ``args``."""
     parts = ["ahrskit", "tune", *args.paths, "--method", args.method]
@@ -215,13 +201,7 @@ def run(args) -> int:
     from ahrskit.cli.evaluate import ProgressBar, executor_for, method_defaults
     from ahrskit.filters import get_method, make_params
     from ahrskit.io.loader import expand_paths
-    from ahrskit.parallel import (
-        available_cpus,
-        evaluate_task,
-        local_executor,
-        run_tasks,
-        split_method,
-    )
+    from ahrskit.parallel import split_method
 
     if args.iterations < 1:
         raise ValueError("--iterations must be at least 1")
@@ -236,38 +216,77 @@ def run(args) -> int:
 
     # upper bound of tasks for the bar: start + iterations × params × grid, × trials
     total = (1 + args.iterations * len(ranges) * args.grid) * len(paths)
-    jobs = available_cpus() if args.jobs is None else max(1, args.jobs)
-    if args.dask:
-        pool_cm = executor_for(args)
-    else:  # one pool for the whole search: its workers keep the trials cached
-        pool_cm = _shutdown(local_executor(jobs) if jobs > 1 else None)
-    with ProgressBar(True, total, f"tuning {args.method}") as advance, pool_cm as pool:
-
-        def score(cands: list[dict[str, Any]]) -> list[float]:
-            tasks = [(str(p), args.method, c, False) for c in cands for p in paths]
-            res = run_tasks(evaluate_task, tasks, pool, jobs=jobs, on_done=advance)
-            totals = np.array([r["total_deg"] for r in res]).reshape(len(cands), len(paths))
-            return list(totals.mean(axis=1))
-
-        def report(it: int, best: dict[str, Any], value: float) -> None:
-            print(f"iteration {it + 1}: {value:.4f}° with {best}", file=sys.stderr)
-
+    scorer = TrialScorer(paths, args.method, args.jobs)
+    with ProgressBar(True, total, f"tuning {args.method}") as advance, executor_for(args) as ex:
+        scorer.executor, scorer.advance = ex, advance
         best, best_score, history = coordinate_search(
-            score,
+            scorer.score,
             ranges,
             {r.name: defaults[r.name] for r in ranges},
             iterations=args.iterations,
             points=args.grid,
-            on_iteration=report,
+            on_iteration=lambda it, best, value: print(
+                f"iteration {it + 1}: {value:.4f}° with {best}", file=sys.stderr
+            ),
         )
     doc = {
         "method": args.method,
         "params": best,
         "score_deg": best_score,
-        "trials": [p.stem for p in paths],
+        "trials": [p.stem for p in scorer.paths],
         "command": command_line(args),
         "evaluations": len(history),
     }
+    if scorer.failures:
+        doc["failed"] = [{"item": f.name, "error": f.error} for f in scorer.failures]
     Path(args.out).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     print(json.dumps(doc, indent=2))
-    return 0
+    return report_failures("tune", scorer.failures, scorer.tasks_run)
+
+
+class TrialScorer:
+    """Mean total RMSE (°) of candidates over the trials, run as one batch per call.
+
+    A trial that fails with the first candidate is dropped from the search (and reported);
+    a candidate that fails on a trial later scores +inf. Local batches share the pool of
+    :mod:`ahrskit.parallel` (started once for the whole search; its workers keep the trials
+    they loaded).
+    """
+
+    def __init__(self, paths: Sequence[Path], method: str, jobs: int | None) -> None:
+        self.paths, self.method, self.jobs = list(paths), method, jobs
+        self.executor: Any = None
+        self.advance: Callable[[int, int | None], None] | None = None
+        self.failures: list = []
+        self.tasks_run = 0
+
+    def score(self, cands: list[dict[str, Any]]) -> list[float]:
+        """Mean total error of each candidate (+inf where a trial failed)."""
+        from ahrskit.parallel import ItemFailure, evaluate_task, run_batch
+        from ahrskit.parallel.tasks import FILE_BYTES_PER_SAMPLE
+
+        tasks = [(str(p), self.method, c, False) for c in cands for p in self.paths]
+        offset, first = self.tasks_run, self.tasks_run == 0
+        advance = self.advance
+        res = run_batch(
+            evaluate_task, tasks,
+            names=[f"{p} [{self.method} {c}]" for p, _, c, _ in tasks],
+            sizes=[Path(p).stat().st_size // FILE_BYTES_PER_SAMPLE for p, *_ in tasks],
+            method=self.method.partition(":")[0], jobs=self.jobs, executor=self.executor,
+            progress=None if advance is None else (lambda d, _t: advance(offset + d, None)),
+            result_bytes_per_sample=0,
+        )  # fmt: skip
+        self.tasks_run += len(tasks)
+        failed = [r for r in res if isinstance(r, ItemFailure)]
+        self.failures += failed
+        if failed and first:  # drop the trials that fail with the starting point
+            bad = {i % len(self.paths) for i, r in enumerate(res) if isinstance(r, ItemFailure)}
+            if len(bad) == len(self.paths):
+                raise ValueError("every trial failed:\n" + "\n".join(f"  {f}" for f in failed))
+            res = [r for i, r in enumerate(res) if i % len(self.paths) not in bad]
+            self.paths = [p for i, p in enumerate(self.paths) if i not in bad]
+        totals = np.array(
+            [np.inf if isinstance(r, ItemFailure) else r["total_deg"] for r in res]
+        ).reshape(len(cands), len(self.paths))
+        return list(totals.mean(axis=1))
+

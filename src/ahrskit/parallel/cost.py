@@ -1,0 +1,112 @@
+r"""When a pool pays: a cost model of a batch, serial against shared with worker processes.
+
+With :math:`n_i` samples per item, :math:`c` s/sample for the method and :math:`W`
+processes computing (this one and :math:`W-1` workers), a serial loop takes
+:math:`T_s = c \sum_i n_i` and the pool
+
+.. math:: T_p = T_{start} + \max\!\left(\frac{T_s}{W},\; c \max_i n_i\right)
+          + K t_{task} + b \, B_{out},
+
+with :math:`T_{start}` the start of the workers (0 for a running pool that has the
+method's kernels; a fork; a spawn and a kernel load otherwise), :math:`t_{task}` the
+per-task cost of a queue round trip, and :math:`B_{out}` the bytes of results sent back
+at :math:`b` s/byte. The pool is used when :math:`T_p < 0.8\,T_s`.
+
+:math:`c` starts from :data:`NS_PER_SAMPLE` (``ahrskit.estimate`` on one idle core of a
+2-core x86-64, measured by ``benchmarks/many.py --rates``) and is replaced by what this
+process measures on each item it runs itself (a running mean of the last items). The ratio
+of measured to tabled throughput also scales the start-up costs: on a loaded machine both
+grow alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+#: ns per sample of ``ahrskit.estimate`` per method, one idle core (benchmarks/many.py --rates).
+NS_PER_SAMPLE = {
+    "paper-ekf": 150.0,
+    "paper-ekf-bias": 200.0,
+    "paper-ekf-6d": 120.0,
+    "mekf": 400.0,
+    "mekf-smoother": 800.0,
+}
+#: For a method not in the table (peers run through their own Python APIs).
+DEFAULT_NS_PER_SAMPLE = 2000.0
+#: Forking one worker (s); a spawned worker importing ahrskit (s); loading one method's
+#: cached kernels in a fresh worker (s); one task's round trip through the queues (s).
+FORK_START_S = 0.02
+SPAWN_START_S = 2.0
+KERNEL_LOAD_S = 0.5
+TASK_S = 0.002
+#: Results sent back: bytes per sample (quaternion and diagnostics) and s/byte to unpickle.
+RESULT_BYTES_PER_SAMPLE = 100
+UNPICKLE_S_PER_BYTE = 0.3e-9
+#: The pool must beat the loop by this factor to be used.
+MARGIN = 0.8
+
+_measured: dict[str, float] = {}
+
+
+def ns_per_sample(method: str) -> float:
+    """Measured ns/sample of ``method`` in this process, else the table's."""
+    return _measured.get(method, NS_PER_SAMPLE.get(method, DEFAULT_NS_PER_SAMPLE))
+
+
+def slowdown(method: str) -> float:
+    """Measured over tabled throughput (>= 1): how loaded this machine is."""
+    table = NS_PER_SAMPLE.get(method, DEFAULT_NS_PER_SAMPLE)
+    return max(1.0, ns_per_sample(method) / table)
+
+
+def observe(method: str, samples: int, seconds: float) -> None:
+    """Record one item run here (with kernels already compiled)."""
+    if samples < 1000 or seconds <= 0:
+        return
+    ns = seconds * 1e9 / samples
+    old = _measured.get(method)
+    _measured[method] = ns if old is None else 0.5 * (old + ns)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The decision and its figures (s)."""
+
+    parallel: bool
+    serial_s: float
+    pool_s: float
+    start_s: float
+
+
+def plan(
+    samples: Sequence[int],
+    methods: Sequence[str],
+    processes: int,
+    *,
+    start: str,
+    result_bytes_per_sample: float = RESULT_BYTES_PER_SAMPLE,
+) -> Plan:
+    """Serial or pool for items of ``samples`` run with ``methods``, ``processes`` computing.
+
+    ``start``: ``"warm"`` (a running pool with the kernels), ``"cold"`` (running, kernels
+    to load), ``"fork"``, ``"spawn"`` or ``"none"`` (no pool can start).
+    """
+    work = [ns_per_sample(m) * 1e-9 * n for m, n in zip(methods, samples, strict=True)]
+    serial = sum(work)
+    if processes < 2 or len(samples) < 2 or start == "none":
+        return Plan(False, serial, float("inf"), float("inf"))
+    helpers = processes - 1
+    start_s = {
+        "warm": 0.0,
+        "cold": KERNEL_LOAD_S,
+        "fork": FORK_START_S * helpers,
+        "spawn": SPAWN_START_S + KERNEL_LOAD_S,
+    }[start] * max(map(slowdown, set(methods)))
+    pool = (
+        start_s
+        + max(serial / processes, max(work))
+        + TASK_S * len(samples)
+        + UNPICKLE_S_PER_BYTE * result_bytes_per_sample * sum(samples)
+    )
+    return Plan(pool < MARGIN * serial, serial, pool, start_s)
