@@ -180,9 +180,10 @@ def test_evaluate_markdown_tables_and_plots(trial_dir, tmp_path, capsys):
     )  # fmt: skip
     assert code == 0
     lines = out.splitlines()
-    assert lines[0] == "| group | vqf |"
-    assert lines[1] == "| --- | ---: |"
-    assert lines[2].startswith("| all_trials | ") and "**mean (1 trials)**" in lines[-3]
+    assert lines[:3] == ["| trial | vqf |", "| --- | ---: |", lines[2]]
+    assert lines[2].startswith("| 02_excerpt | ") and "**" not in lines[2]  # one method
+    assert lines[4] == "| group | vqf |"
+    assert lines[6].startswith("| all_trials | ") and "**mean (1 trials)**" in lines[-3]
     figs = sorted(p.name for p in (tmp_path / "figs").iterdir())
     assert "02_excerpt_errors.png" in figs and "group_slow.png" in figs and "mean.png" in figs
     assert all((tmp_path / "figs" / f).stat().st_size > 1000 for f in figs)
@@ -381,3 +382,56 @@ def test_evaluate_plot_draws_the_diagnostics(trial_dir, tmp_path):
     path = plot_error_series(tmp_path / "e.png", res["t_s"], {"mekf": res["series"]}, "t",
                              {"mekf": res["diagnostics"]})
     assert path.stat().st_size > 1000
+
+
+def test_markdown_marks_the_best_method_of_each_row():
+    from ahrskit.cli.evaluate import markdown_table
+
+    a = {"total_deg": 1.0, "heading_deg": 0.5, "inclination_deg": 0.7}
+    b = {"total_deg": 2.0, "heading_deg": 0.2, "inclination_deg": 0.7}
+    doc = {"trials": {"t1": {"a": a, "b": b}, "t2": {"a": b, "b": a}},
+           "groups": {"g": {"a": a, "b": b}}, "mean": {"a": a, "b": b}}
+    lines = markdown_table(doc).splitlines()
+    assert lines[2] == "| t1 | **1.00** / 0.50 / **0.70** | 2.00 / **0.20** / **0.70** |"
+    assert lines[3] == "| t2 | 2.00 / **0.20** / **0.70** | **1.00** / 0.50 / **0.70** |"
+    assert lines[7] == "| g | **1.00** / 0.50 / **0.70** | 2.00 / **0.20** / **0.70** |"
+    assert lines[8].startswith("| **mean (2 trials)** | **1.00** / 0.50")
+
+
+def test_evaluate_keeps_the_good_trials_when_one_is_corrupt(trial_dir, tmp_path, capsys):
+    import shutil
+
+    shutil.copy(trial_dir / "02_excerpt.hdf5", trial_dir / "03_copy.hdf5")
+    (trial_dir / "04_corrupt.hdf5").write_bytes(b"not an HDF5 file")
+    saved = tmp_path / "results.json"
+    argv = ["evaluate", trial_dir, "--method", "mekf", "--json", "--save", saved]
+    for jobs in ("1", "2"):
+        code, out, err = run_cli([*argv, "--jobs", jobs], capsys)
+        assert code == 1
+        assert "1 of 3 failed" in err and "04_corrupt.hdf5 [mekf]: ValueError: " in err
+        doc = json.loads(saved.read_text())
+        assert json.loads(out) == doc and list(doc["trials"]) == ["02_excerpt", "03_copy"]
+        assert doc["trials"]["02_excerpt"] == doc["trials"]["03_copy"]
+        assert doc["mean"]["mekf"] == doc["trials"]["02_excerpt"]["mekf"]
+        assert [f["item"] for f in doc["failed"]] == [f"{trial_dir / '04_corrupt.hdf5'} [mekf]"]
+
+
+def test_tune_drops_a_corrupt_trial_and_says_so(trial_dir, tmp_path, capsys):
+    (trial_dir / "04_corrupt.hdf5").write_bytes(b"")
+    out_file = tmp_path / "best.json"
+    code, _, err = run_cli(
+        ["tune", trial_dir, "--method", "vqf", "--param", "tau_acc_s=0.5:20:log",
+         "--iterations", "1", "--grid", "3", "--out", out_file],
+        capsys,
+    )  # fmt: skip
+    assert code == 1 and "04_corrupt.hdf5" in err
+    doc = json.loads(out_file.read_text())
+    assert doc["trials"] == ["02_excerpt"] and "04_corrupt.hdf5" in doc["failed"][0]["item"]
+
+
+def test_jobs_option_takes_auto_or_a_positive_count(trial_dir, capsys):
+    from ahrskit.cli.evaluate import parse_jobs
+
+    assert parse_jobs("auto") is None and parse_jobs("3") == 3
+    with pytest.raises(argparse.ArgumentTypeError, match="positive integer or auto"):
+        parse_jobs("0")
