@@ -5,10 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,57 +15,14 @@ from ahrskit import io
 distributed = pytest.importorskip("distributed")
 pytestmark = pytest.mark.slow  # three processes start and load ahrskit (~30 s here)
 
-START_TIMEOUT_S = 180.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for proc in reversed(procs):
-        if proc.poll() is None:
-            proc.terminate()
-    for proc in reversed(procs):
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=20)
-
 
 @pytest.fixture(scope="module")
 def scheduler(tmp_path_factory):
     """Address of a scheduler with two single-threaded workers, each its own process."""
-    dask_cli = Path(sys.executable).with_name("dask")
-    if not dask_cli.exists():
-        pytest.skip("the dask command line (distributed) is not installed")
-    logs = tmp_path_factory.mktemp("dask")
-    address = f"tcp://127.0.0.1:{_free_port()}"
-    common = ["--no-dashboard"]
-    commands = [
-        [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
-         *common],
-        *[[dask_cli, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
-           "--no-nanny", "--name", f"w{k}", "--local-directory", logs / f"w{k}", *common]
-          for k in range(2)],
-    ]  # fmt: skip
-    procs: list[subprocess.Popen] = []
-    outs = []
-    try:
-        for k, cmd in enumerate(commands):
-            outs.append(open(logs / f"proc{k}.log", "w"))  # closed below
-            procs.append(subprocess.Popen([str(c) for c in cmd], stdout=outs[-1],
-                                          stderr=subprocess.STDOUT, cwd=logs))  # fmt: skip
-        with distributed.Client(address, timeout=START_TIMEOUT_S) as client:
-            client.wait_for_workers(2, timeout=START_TIMEOUT_S)
+    from ahrskit.parallel.dask import loopback_cluster
+
+    with loopback_cluster(2, log_dir=tmp_path_factory.mktemp("dask")) as address:
         yield address
-    finally:
-        _stop(procs)
-        for out in outs:
-            out.close()
 
 
 @pytest.fixture(scope="module")
