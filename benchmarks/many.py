@@ -127,7 +127,10 @@ def one(batch: str, method: str, mode: str, count: int, address: str | None) -> 
     items = items_of(batch, count)
     warm_up(method)
     if mode == "dask":
-        estimate_many([items[0]] * 4, method=method, dask=address)  # workers load kernels
+        from distributed import Client
+
+        with Client(address) as client:
+            client.run(warm_up, method)  # every worker loads the kernels before timing
     t0 = time.perf_counter()
     if mode == "serial":
         serial_loop(items, method)

@@ -139,15 +139,25 @@ def test_bad_inputs_fail_before_any_work(recordings):
 
 
 def test_cost_model_prefers_a_loop_for_small_work_and_the_pool_for_large():
-    assert not cost.plan([1000] * 10, ["mekf"] * 10, 2, start="fork").parallel
-    big = cost.plan([10**6] * 10, ["mekf"] * 10, 2, start="fork")
+    def plan(sizes, start, spare=2.0):
+        return cost.plan(sizes, ["mekf"] * len(sizes), 2, start=start, spare=spare)
+
+    assert not plan([1000] * 10, "fork").parallel
+    big = plan([10**6] * 10, "fork")
     assert big.parallel and big.pool_s < 0.6 * big.serial_s
+    assert not plan([10**6] * 10, "fork", spare=1.0).parallel  # no core to spare
     # one huge item cannot be shared; spawning costs more than forking
-    assert not cost.plan([10**7, 1000], ["mekf"] * 2, 2, start="warm").parallel
-    spawn = cost.plan([10**5] * 4, ["mekf"] * 4, 2, start="spawn")
-    warm = cost.plan([10**5] * 4, ["mekf"] * 4, 2, start="warm")
+    assert not plan([10**7, 1000], "warm").parallel
+    spawn, warm = plan([10**5] * 4, "spawn"), plan([10**5] * 4, "warm")
     assert spawn.start_s > warm.start_s == 0.0 and not spawn.parallel
-    assert not cost.plan([10**6] * 4, ["mekf"] * 4, 2, start="none").parallel
+    assert not plan([10**6] * 4, "none").parallel
+
+
+def test_spare_processes_discounts_the_load_of_others(monkeypatch):
+    monkeypatch.setattr(cost.os, "getloadavg", lambda: (9.0, 9.0, 9.0))
+    assert cost.spare_processes(2) == 1.0
+    monkeypatch.setattr(cost.os, "getloadavg", lambda: (1.0, 1.0, 1.0))
+    assert cost.spare_processes(2) == 2.0  # the load is this process's
 
 
 SCRIPT = """

@@ -230,4 +230,5 @@ def run_batch(
     else:
         batch.pool = pool
         _shared(batch, todo, pool.executor, processes - 1)
+    cost.note_batch(processes if pool is not None else 1)
     return batch.results

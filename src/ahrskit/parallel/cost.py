@@ -7,7 +7,10 @@ processes computing (this one and :math:`W-1` workers), a serial loop takes
 .. math:: T_p = T_{start} + \max\!\left(\frac{T_s}{W},\; c \max_i n_i\right)
           + K t_{task} + b \, B_{out},
 
-with :math:`T_{start}` the start of the workers (0 for a running pool that has the
+where :math:`W` counts only the cores not busy with other work (the core count less the
+1-minute load average that is not this program's own, :func:`spare_processes`: on a shared,
+saturated machine a second process of ours mostly takes CPU from the first), with
+:math:`T_{start}` the start of the workers (0 for a running pool that has the
 method's kernels; a fork; a spawn and a kernel load otherwise), :math:`t_{task}` the
 per-task cost of a queue round trip, and :math:`B_{out}` the bytes of results sent back
 at :math:`b` s/byte. The pool is used when :math:`T_p < 0.8\,T_s`.
@@ -21,6 +24,8 @@ grow alike.
 
 from __future__ import annotations
 
+import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -47,6 +52,30 @@ UNPICKLE_S_PER_BYTE = 0.3e-9
 MARGIN = 0.8
 
 _measured: dict[str, float] = {}
+#: (monotonic end time, processes computing) of this program's last batch.
+_last_batch: tuple[float, int] = (-1e9, 1)
+
+
+def note_batch(processes: int) -> None:
+    """A batch of ``processes`` computing has just ended (its load is ours, not others')."""
+    global _last_batch
+    _last_batch = (time.monotonic(), processes)
+
+
+def spare_processes(cores: int) -> float:
+    r"""Processes that can compute at once: ``cores`` less the load of other programs.
+
+    :math:`\max(1, \min(C, C - (L_1 - L_{own})))` with :math:`L_1` the 1-minute load
+    average and :math:`L_{own}` this program's share of it (1, or the processes of a batch
+    that ended within the last minute).
+    """
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return float(cores)
+    ended, processes = _last_batch
+    own = processes if time.monotonic() - ended < 60.0 else 1
+    return max(1.0, min(float(cores), cores - (load - own)))
 
 
 def ns_per_sample(method: str) -> float:
@@ -86,17 +115,24 @@ def plan(
     *,
     start: str,
     result_bytes_per_sample: float = RESULT_BYTES_PER_SAMPLE,
+    spare: float | None = None,
 ) -> Plan:
     """Serial or pool for items of ``samples`` run with ``methods``, ``processes`` computing.
 
     ``start``: ``"warm"`` (a running pool with the kernels), ``"cold"`` (running, kernels
-    to load), ``"fork"``, ``"spawn"`` or ``"none"`` (no pool can start).
+    to load), ``"fork"``, ``"spawn"`` or ``"none"`` (no pool can start). ``spare``: the
+    processes that can really compute at once (default :func:`spare_processes`).
     """
     work = [ns_per_sample(m) * 1e-9 * n for m, n in zip(methods, samples, strict=True)]
     serial = sum(work)
     if processes < 2 or len(samples) < 2 or start == "none":
         return Plan(False, serial, float("inf"), float("inf"))
     helpers = processes - 1
+    if spare is None:
+        from ahrskit.parallel.pool import available_cpus
+
+        spare = spare_processes(available_cpus())
+    share = min(float(processes), spare)
     start_s = {
         "warm": 0.0,
         "cold": KERNEL_LOAD_S,
@@ -105,7 +141,7 @@ def plan(
     }[start] * max(map(slowdown, set(methods)))
     pool = (
         start_s
-        + max(serial / processes, max(work))
+        + max(serial / share, max(work))
         + TASK_S * len(samples)
         + UNPICKLE_S_PER_BYTE * result_bytes_per_sample * sum(samples)
     )
