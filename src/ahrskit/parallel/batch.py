@@ -14,7 +14,14 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, as_completed, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    BrokenExecutor,
+    Executor,
+    Future,
+    as_completed,
+    wait,
+)
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,6 +136,7 @@ def _on_executor(batch: _Batch, executor: Executor) -> None:
 def _shared(batch: _Batch, todo: Sequence[int], executor: Executor, helpers: int) -> None:
     queue = deque(sorted(todo, key=lambda i: -batch.sizes[i]))
     inflight: dict[Future, int] = {}
+    broken = False
 
     def harvest(done: Sequence[Future]) -> None:
         for fut in done:
@@ -136,9 +144,13 @@ def _shared(batch: _Batch, todo: Sequence[int], executor: Executor, helpers: int
 
     try:
         while queue or inflight:
-            while queue and len(inflight) < helpers + 1:
-                i = queue.popleft()
-                inflight[executor.submit(_remote, batch.fn, batch.tasks[i])] = i
+            while queue and len(inflight) < helpers + 1 and not broken:
+                try:
+                    fut = executor.submit(_remote, batch.fn, batch.tasks[queue[0]])
+                except BrokenExecutor:  # a worker died (its items fail): the rest run here
+                    broken = True
+                    break
+                inflight[fut] = queue.popleft()
             harvest([f for f in inflight if f.done()])
             if queue:
                 batch.run_here(queue.pop())
