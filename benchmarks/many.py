@@ -10,10 +10,12 @@ passed as paths (each is loaded where it runs). Methods mekf and mekf-smoother.
 
 Each (batch, method, mode) runs in a fresh process: ``serial`` is a plain loop of
 ``ahrskit.estimate`` (the baseline); ``default`` is ``estimate_many(items, method=M)`` as a
-new user calls it (the first call of the process; the pool, if the cost model starts one,
-is started inside the timed call), and for the dev trials also its second call (the pool
-running); ``dask`` is ``estimate_many(..., dask=ADDRESS)`` against ``dask scheduler`` and
-two ``dask worker`` processes (one thread each) started for the run. The method's kernels
+new user calls it (the pool, if the cost model starts one, is started inside the timed
+call). For the dev trials (short) ``default`` and ``serial`` alternate in one process,
+``--rounds`` times each (the first default call is a new user's); the medians are reported
+with the range of default / serial per round. ``dask`` is ``estimate_many(...,
+dask=ADDRESS)`` against ``dask scheduler`` and two ``dask worker`` processes (one thread
+each) started for the run. The method's kernels
 are loaded before timing in every mode. Peak memory: the process's maximum RSS, and that
 of its largest worker (pool workers: ``RUSAGE_CHILDREN``; Dask workers: ``VmHWM``).
 The load average is printed: the machine may be shared.
@@ -119,7 +121,26 @@ def serial_loop(items: list, method: str) -> list:
     return out
 
 
-def one(batch: str, method: str, mode: str, count: int, address: str | None) -> dict:
+def round_robin(items: list, method: str, rounds: int) -> dict:
+    """``default`` then ``serial``, alternately, ``rounds`` times each in this process (the
+    first default call is a new user's); walls in s."""
+    from ahrskit.parallel import estimate_many, shutdown_pool
+    from ahrskit.parallel.pool import current_pool
+
+    walls: dict[str, list[float]] = {"default": [], "serial": []}
+    pools = []
+    for _ in range(rounds):
+        walls["default"].append(_timed(lambda: estimate_many(items, method=method)))
+        pools.append(None if current_pool() is None else current_pool().method)
+        walls["serial"].append(_timed(serial_loop, items, method))
+    shutdown_pool()
+    return {**walls, "pools": pools, "items": len(items),
+            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "worker_peak_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
+
+
+def one(batch: str, method: str, mode: str, count: int, address: str | None,
+        rounds: int = 5) -> dict:
     """Time one mode in this (fresh) process; figures as a dict."""
     from ahrskit.parallel import estimate_many, shutdown_pool
     from ahrskit.parallel.pool import current_pool
@@ -131,6 +152,8 @@ def one(batch: str, method: str, mode: str, count: int, address: str | None) -> 
 
         with Client(address) as client:
             client.run(warm_up, method)  # every worker loads the kernels before timing
+    if mode == "rr":
+        return round_robin(items, method, rounds)
     t0 = time.perf_counter()
     if mode == "serial":
         serial_loop(items, method)
@@ -163,8 +186,10 @@ def vm_hwm_mb(pid: int) -> float:
     return float("nan")
 
 
-def run_child(batch: str, method: str, mode: str, count: int, address: str | None) -> dict:
-    cmd = [sys.executable, __file__, "--one", batch, method, mode, "--synthetic", str(count)]
+def run_child(batch: str, method: str, mode: str, count: int, address: str | None,
+              rounds: int = 5) -> dict:
+    cmd = [sys.executable, __file__, "--one", batch, method, mode, "--synthetic", str(count),
+           "--rounds", str(rounds)]
     if address:
         cmd += ["--address", address]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -173,11 +198,17 @@ def run_child(batch: str, method: str, mode: str, count: int, address: str | Non
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def measure_with_cluster(batch: str, method: str, count: int) -> dict:
+def measure_with_cluster(batch: str, method: str, count: int, rounds: int = 5) -> dict:
     """Every mode of one (batch, method); the Dask workers' peak RSS read before they stop."""
     from ahrskit.parallel.dask import loopback_cluster
 
-    res = {m: run_child(batch, method, m, count, None) for m in ("serial", "default")}
+    if batch == "dev":  # short: alternate in one process, several rounds
+        rr = run_child(batch, method, "rr", count, None, rounds)
+        res = {"serial": {"wall_s": float(np.median(rr["serial"])), **rr},
+               "default": {"wall_s": float(np.median(rr["default"])),
+                           "first_s": rr["default"][0], **rr}}
+    else:
+        res = {m: run_child(batch, method, m, count, None) for m in ("serial", "default")}
     cluster = loopback_cluster(2)
     with cluster as address:
         res["dask"] = run_child(batch, method, "dask", count, address)
@@ -212,7 +243,10 @@ def table(results: dict) -> str:
     for (batch, method), r in results.items():
         s, d, k = r["serial"], r["default"], r["dask"]
         batch = f"{batch} ({s['items']}, {r['samples']:.2g})"
-        second = f" ({d['second_s']:.2f} 2nd)" if "second_s" in d else ""
+        second = f" (first call {d['first_s']:.2f})" if "first_s" in d else ""
+        if "serial" in d:  # rounds: the range of default / serial per round
+            ratios = np.array(d["default"]) / np.array(d["serial"])
+            second += f"; per round {ratios.min():.2f}–{ratios.max():.2f}"
         lines.append(
             f"| {batch} | {method} | {s['wall_s']:.2f} | {d['wall_s']:.2f}{second} "
             f"| {d['wall_s'] / s['wall_s']:.2f} | {k['wall_s']:.2f} | {s['peak_mb']:.0f} "
@@ -232,9 +266,11 @@ def main() -> None:
     parser.add_argument("--one", nargs=3, metavar=("BATCH", "METHOD", "MODE"),
                         help=argparse.SUPPRESS)
     parser.add_argument("--address", help=argparse.SUPPRESS)
+    parser.add_argument("--rounds", type=int, default=5,
+                        help="dev batch: default and serial alternately, N times each")
     args = parser.parse_args()
     if args.one:
-        print(json.dumps(one(*args.one, args.synthetic, args.address)))
+        print(json.dumps(one(*args.one, args.synthetic, args.address, args.rounds)))
         return
     print(f"load average before: {os.getloadavg()}; cores: {os.cpu_count()}")
     if args.rates:
@@ -249,7 +285,8 @@ def main() -> None:
     results = {}
     for batch in args.batches:
         for method in args.methods:
-            results[(batch, method)] = measure_with_cluster(batch, method, args.synthetic)
+            results[(batch, method)] = measure_with_cluster(batch, method, args.synthetic,
+                                                            args.rounds)
             results[(batch, method)]["samples"] = batch_samples(batch, args.synthetic)
             print(f"{batch} {method}: {json.dumps(results[(batch, method)])}", file=sys.stderr)
     print(table(results))
