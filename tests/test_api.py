@@ -15,19 +15,22 @@ def test_estimate_shapes_and_fields():
     gyr, acc, mag = _still()
     est = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0)
     assert est.quat.shape == (50, 4) and est.euler.shape == (50, 3)
-    assert est.method == "paper-ekf" and est.frame == "ENU"
+    assert est.method == "mekf" and est.frame == "ENU"  # the default method
     assert np.allclose(est.quat[-1], [1, 0, 0, 0], atol=1e-6)
-    assert set(est.diagnostics) >= {"acc_roll", "acc_pitch", "mag_yaw", "sigma_att"}
+    assert set(est.diagnostics) >= {"gyr_bias", "rest", "mag_disturbed", "sigma_att"}
+    assert np.allclose(est.t_s, np.arange(50) / 100.0)
+    paper = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, method="paper-ekf")
+    assert set(paper.diagnostics) >= {"acc_roll", "acc_pitch", "mag_yaw", "sigma_att"}
 
 
 def test_ned_output():
     gyr, acc, mag = _still()
     enu = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0)
     ned = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, frame="NED")
-    # sensor x east, z up: in NED that is yaw 90° (east) and roll 180° (z up = −down)
-    assert np.allclose(np.degrees(ned.euler[-1]), [180.0, 0.0, 90.0], atol=1e-4) or np.allclose(
-        np.degrees(ned.euler[-1]), [-180.0, 0.0, 90.0], atol=1e-4
-    )
+    # flat, face up, x east: in NED (body x-forward, y-right, z-down) yaw 90°, roll 0
+    assert np.allclose(ned.euler_deg[-1], [0.0, 0.0, 90.0], atol=1e-4)
+    assert np.allclose(enu.euler_deg[-1], [0.0, 0.0, 0.0], atol=1e-4)
+    assert np.allclose(ned.heading_deg, enu.heading_deg, atol=1e-9)
     assert not np.allclose(enu.quat, ned.quat)
     stream = ahrskit.Estimator(rate_hz=100.0, frame="NED")
     assert np.allclose(stream.update(gyr[0], acc[0], mag[0]), ned.quat[0])
@@ -81,6 +84,28 @@ def test_without_magnetometer_yaw_is_gyro_only():
     n = 200
     gyr = np.tile([0.0, 0.0, 0.1], (n, 1))
     acc = np.tile([0.0, 0.0, 9.80665], (n, 1))
-    est = ahrskit.estimate(gyr, acc, rate_hz=100.0)
+    est = ahrskit.estimate(gyr, acc, rate_hz=100.0, method="paper-ekf")
     assert est.euler[-1, 2] == pytest.approx(0.1 * n / 100.0, rel=1e-9)
     assert np.all(np.isnan(est.diagnostics["mag_yaw"]))
+
+
+@pytest.mark.parametrize(("scale", "fix"), [(1e3, r"milliseconds\? divide by 1000"),
+                                            (1e6, r"microseconds\? divide by 1e6"),
+                                            (1e9, r"nanoseconds\? divide by 1e9")])
+def test_timestamps_in_another_unit_name_the_fix(scale, fix):
+    gyr, acc, mag = _still()
+    with pytest.raises(ValueError, match=fix):
+        ahrskit.estimate(gyr, acc, mag, t_s=np.arange(50) / 100.0 * scale)
+    if scale == 1e3:
+        with pytest.raises(ValueError, match=r"median step 10\.0: milliseconds\? divide by 1000"):
+            ahrskit.estimate(gyr, acc, mag, t_s=np.arange(50) * 10.0)
+
+
+def test_datetime64_timestamps_are_seconds_since_the_first():
+    gyr, acc, mag = _still()
+    stamps = np.datetime64("2026-12-16T17:00:00") + np.arange(50) * np.timedelta64(10, "ms")
+    est = ahrskit.estimate(gyr, acc, mag, t_s=stamps)
+    assert np.allclose(est.t_s, np.arange(50) / 100.0, atol=1e-12)
+    assert np.allclose(est.quat, ahrskit.estimate(gyr, acc, mag, rate_hz=100.0).quat)
+    with pytest.raises(ValueError, match="NaT"):
+        ahrskit.estimate(gyr, acc, mag, t_s=np.r_[stamps[:-1], np.datetime64("NaT")])

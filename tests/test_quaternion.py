@@ -40,9 +40,9 @@ def test_ned_output_rotates_enu_vectors_into_ned():
     rot = Rotation.random(10, random_state=3)
     q_enu = Q.from_scipy(rot)
     q_ned = Q.to_frame(q_enu, "NED")
-    v = np.array([0.3, -1.2, 2.0])
+    v = np.array([0.3, -1.2, 2.0])  # in the sensor (body x-forward, y-left, z-up) frame
     enu = Q.rotate(q_enu, v)
-    ned = Q.rotate(q_ned, v)
+    ned = Q.rotate(q_ned, v * [1.0, -1.0, -1.0])  # the same vector in body x-fwd, y-right, z-down
     assert np.allclose(ned, np.stack([enu[:, 1], enu[:, 0], -enu[:, 2]], 1), atol=1e-12)
     assert Q.to_frame(q_enu, EarthFrame.ENU) is not q_enu
 

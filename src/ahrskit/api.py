@@ -11,9 +11,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ahrskit import quaternion
-from ahrskit.conventions import EarthFrame
+from ahrskit.conventions import Conventions
 from ahrskit.filters import get_method, make_params
-from ahrskit.validation import as_samples, check_rate, check_units, sample_periods
+from ahrskit.validation import (
+    as_samples,
+    check_rate,
+    check_units,
+    sample_periods,
+    timestamps_s,
+)
 
 __all__ = ["Estimate", "Estimator", "estimate"]
 
@@ -25,7 +31,8 @@ class Estimate(quaternion.EulerViews):
     Attributes
     ----------
     quat : ndarray (N, 4)
-        Orientation ``[w, x, y, z]``, sensor-to-earth, in ``frame``.
+        Orientation ``[w, x, y, z]``, body-to-earth, in ``frame`` (body and earth frames
+        paired as in :mod:`ahrskit.conventions`).
     method : str
         The method name.
     params : dataclass
@@ -37,6 +44,8 @@ class Estimate(quaternion.EulerViews):
         ``"gyr_bias"`` (N, 3) rad/s, ``"rest"`` (N,) bool.
     t_s : ndarray (N,) or None
         Sample times in s (from ``t_s``, or ``k / rate_hz``); None where unknown.
+    declination_rad : float
+        Declination applied, rad, east positive (0: headings against magnetic north).
     """
 
     quat: NDArray[np.float64]
@@ -45,6 +54,56 @@ class Estimate(quaternion.EulerViews):
     frame: str = "ENU"
     diagnostics: dict[str, NDArray[Any]] = field(default_factory=dict)
     t_s: NDArray[np.float64] | None = None
+    declination_rad: float = 0.0
+
+    def __len__(self) -> int:
+        return int(self.quat.shape[0])
+
+    @property
+    def heading_deg(self) -> NDArray[np.float64]:
+        """Compass heading (N,) in degrees: 0 = north, clockwise, [0, 360).
+
+        Magnetic unless a declination was given (true heading = magnetic + declination).
+        Without a magnetometer (6-D methods) it is relative to the start and drifts.
+        """
+        return quaternion.heading_deg(self.quat, self.frame)
+
+    @property
+    def rotation(self):  # -> scipy.spatial.transform.Rotation
+        """The orientations as one SciPy ``Rotation`` (body-to-earth, N rotations)."""
+        return quaternion.to_scipy(self.quat)
+
+    def to_dataframe(self):  # -> pandas.DataFrame
+        """A pandas ``DataFrame``: ``t_s``, ``q_w..q_z``, ``roll_deg, pitch_deg, yaw_deg,
+        heading_deg`` and one column per diagnostic component (``gyr_bias_x`` ...)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError(
+                "Estimate.to_dataframe needs pandas: .venv/bin/pip install pandas"
+            ) from None
+        return pd.DataFrame(self.columns())
+
+    def columns(self) -> dict[str, NDArray[Any]]:
+        """The estimate as named 1-D columns (the layout of :meth:`to_dataframe`)."""
+        n = len(self)
+        cols: dict[str, NDArray[Any]] = {}
+        cols["t_s"] = np.full(n, np.nan) if self.t_s is None else np.asarray(self.t_s)
+        for k, name in enumerate(("q_w", "q_x", "q_y", "q_z")):
+            cols[name] = self.quat[:, k]
+        euler = self.euler_deg
+        for k, name in enumerate(("roll_deg", "pitch_deg", "yaw_deg")):
+            cols[name] = euler[:, k]
+        cols["heading_deg"] = self.heading_deg
+        for name, value in self.diagnostics.items():
+            arr = np.asarray(value)
+            if arr.ndim == 1 and arr.shape[0] == n:
+                cols[name] = arr
+            elif arr.ndim == 2 and arr.shape[0] == n:
+                suffixes = "xyz" if arr.shape[1] == 3 else [str(i) for i in range(arr.shape[1])]
+                for k, suffix in enumerate(suffixes):
+                    cols[f"{name}_{suffix}"] = arr[:, k]
+        return cols
 
 
 def _prepare(gyr, acc, mag, check_unit: bool):
@@ -57,16 +116,33 @@ def _prepare(gyr, acc, mag, check_unit: bool):
     return gyr, acc, mag
 
 
+def _unpack_recording(gyr, acc, mag, rate_hz, t_s):
+    """``(gyr, acc, mag, rate_hz, t_s)``; a Recording as ``gyr`` gives its own fields."""
+    if not hasattr(gyr, "timing") or not hasattr(gyr, "acc"):
+        if acc is None:
+            raise ValueError("estimate() needs gyr and acc (or a Recording as first argument)")
+        return gyr, acc, mag, rate_hz, t_s
+    rec = gyr
+    if acc is not None or mag is not None:
+        raise ValueError("estimate(recording, ...) takes no acc/mag: the recording has them")
+    if rate_hz is None and t_s is None:
+        timing = rec.timing()
+        rate_hz, t_s = timing.get("rate_hz"), timing.get("t_s")
+    return rec.gyr, rec.acc, rec.mag, rate_hz, t_s
+
+
 def estimate(
     gyr: ArrayLike,
-    acc: ArrayLike,
+    acc: ArrayLike | None = None,
     mag: ArrayLike | None = None,
     *,
     rate_hz: float | None = None,
     t_s: ArrayLike | None = None,
-    method: str = "paper-ekf",
+    method: str = "mekf",
     preset: str | None = None,
     frame: str = "ENU",
+    declination_rad: float = 0.0,
+    sensor_axes: str | ArrayLike | None = None,
     calibration: Any = None,
     check_units: bool = True,
     **params: Any,
@@ -75,8 +151,9 @@ def estimate(
 
     Parameters
     ----------
-    gyr : array (N, 3)
-        Angular rate, rad/s, sensor frame.
+    gyr : array (N, 3) or Recording
+        Angular rate, rad/s, sensor frame; or a :class:`ahrskit.io.Recording` (its gyr,
+        acc, mag and timing are used).
     acc : array (N, 3)
         Specific force, m/s², sensor frame (+g on z when flat).
     mag : array (N, 3), optional
@@ -85,13 +162,20 @@ def estimate(
     rate_hz : float, optional
         Sample rate in Hz. Give this or ``t_s``.
     t_s : array (N,), optional
-        Sample timestamps in s, strictly increasing.
+        Sample timestamps in s, strictly increasing (datetime64 is converted).
     method : str
-        Estimator name; see :func:`ahrskit.filters.method_names`.
+        Estimator name; see :func:`ahrskit.filters.method_names` (default ``"mekf"``;
+        ``"mekf-smoother"`` is the most accurate for recorded data).
     preset : str, optional
         Named parameter set of the method (``"default"`` when omitted).
     frame : {"ENU", "NED"}
-        Earth frame of the output.
+        Earth frame of the output, paired with its body frame (NED: x forward, y right,
+        z down; see :mod:`ahrskit.conventions`).
+    declination_rad : float
+        Magnetic declination, rad, east positive: turns the output to true north.
+    sensor_axes : str or array (3, 3), optional
+        Body axes in sensor axes, e.g. ``"x,-y,-z"`` (see
+        :func:`ahrskit.conventions.sensor_axes_matrix`); applied after ``calibration``.
     calibration : ImuCalibration or path, optional
         Applied to the samples before fusion (see :mod:`ahrskit.calibration`).
     check_units : bool
@@ -99,26 +183,30 @@ def estimate(
     **params
         Overrides of the preset's parameters; unknown names raise ``ValueError``.
     """
+    gyr, acc, mag, rate_hz, t_s = _unpack_recording(gyr, acc, mag, rate_hz, t_s)
     spec = get_method(method)
-    frame_ = EarthFrame.parse(frame)
+    conv = Conventions.make(frame, declination_rad, sensor_axes)
     gyr, acc, mag = _prepare(gyr, acc, mag, check_units)
     if calibration is not None:
         gyr, acc, mag = _apply_calibration(calibration, gyr, acc, mag)
-    dt = sample_periods(gyr.shape[0], rate_hz, t_s)
+    gyr, acc, mag = conv.inputs(gyr, acc, mag)
+    n = gyr.shape[0]
+    dt = sample_periods(n, rate_hz, t_s)
     p = make_params(spec, preset, **params)
     quat, diagnostics = spec.batch(gyr, acc, mag if spec.uses_mag else None, dt, p)
     times = (
-        np.asarray(t_s, dtype=np.float64)
+        timestamps_s(t_s, n)
         if t_s is not None
-        else np.arange(gyr.shape[0], dtype=np.float64) / float(rate_hz)
+        else np.arange(n, dtype=np.float64) / float(rate_hz)
     )
     return Estimate(
-        quat=quat if frame_ is EarthFrame.ENU else quaternion.to_frame(quat, frame_),
+        quat=conv.output(quat),
         method=method,
         params=p,
-        frame=frame_.value,
+        frame=conv.frame.value,
         diagnostics=diagnostics,
         t_s=times,
+        declination_rad=conv.declination_rad,
     )
 
 
@@ -165,22 +253,24 @@ class Estimator:
         Estimator name (offline methods such as smoothers cannot stream).
     rate_hz : float
         Nominal sample rate in Hz (used when ``update`` gets no ``dt``).
-    preset, frame, **params
+    preset, frame, declination_rad, sensor_axes, **params
         As in :func:`estimate`.
 
     Examples
     --------
-    >>> est = Estimator("paper-ekf", rate_hz=100.0)
+    >>> est = Estimator("mekf", rate_hz=100.0)
     >>> q = est.update([0.0, 0.0, 0.0], [0.0, 0.0, 9.81])
     """
 
     def __init__(
         self,
-        method: str = "paper-ekf",
+        method: str = "mekf",
         *,
         rate_hz: float,
         preset: str | None = None,
         frame: str = "ENU",
+        declination_rad: float = 0.0,
+        sensor_axes: str | ArrayLike | None = None,
         **params: Any,
     ) -> None:
         self.spec = get_method(method)
@@ -188,15 +278,16 @@ class Estimator:
             raise ValueError(f"method {method!r} is offline only; use ahrskit.estimate()")
         self.method = method
         self.rate_hz = check_rate(rate_hz)
-        self.frame = EarthFrame.parse(frame)
+        self.conventions = Conventions.make(frame, declination_rad, sensor_axes)
+        self.frame = self.conventions.frame
         self.params = make_params(self.spec, preset, **params)
         self._dt = 1.0 / self.rate_hz
         self._stream = self.spec.stream(self.params, self._dt)
         self._stream_update = self._stream.update
-        self._ned = self.frame is EarthFrame.NED
+        self._plain = self.conventions.identity_output and self.conventions.axes is None
         self._uses_mag = self.spec.uses_mag
         bind = getattr(self._stream, "bind_update", None)
-        if bind is not None and not self._ned:
+        if bind is not None and self._plain:
             # the stream's one-call fast path shadows the method below (same signature and
             # behaviour; inputs it does not take go back to Estimator.update)
             self.update = bind(self._dt, self._uses_mag, self._update_any)
@@ -229,10 +320,10 @@ class Estimator:
                       and mag.dtype is _FLOAT64):
                 mag = _one_sample(mag, "mag")
         dt = self._dt if dt is None else _positive_dt(dt)
-        q = self._stream_update(gyr, acc, mag, dt)
-        if self._ned:
-            return quaternion.to_frame(q, self.frame)
-        return q
+        if self._plain:
+            return self._stream_update(gyr, acc, mag, dt)
+        gyr, acc, mag = self.conventions.inputs(gyr, acc, mag)
+        return self.conventions.output(self._stream_update(gyr, acc, mag, dt))
 
     def get_state(self) -> NDArray[np.float64]:
         """A copy of the filter state (restore with :meth:`set_state`)."""
@@ -244,9 +335,13 @@ class Estimator:
 
     def replace_params(self, **params: Any) -> Estimator:
         """A new estimator with some parameters changed (state starts fresh)."""
+        own = dataclasses.asdict(self.params)
+        own.pop("declination_rad", None)  # a boundary keyword (paper-ekf's own is routed there)
         return Estimator(
             self.method,
             rate_hz=self.rate_hz,
             frame=self.frame.value,
-            **{**dataclasses.asdict(self.params), **params},
+            declination_rad=params.pop("declination_rad", self.conventions.declination_rad),
+            sensor_axes=self.conventions.axes,
+            **{**own, **params},
         )

@@ -17,13 +17,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ahrskit._jit import njit
-from ahrskit.conventions import Q_ENU_TO_NED, EarthFrame
+from ahrskit.conventions import EarthFrame, output_matrix
 
 __all__ = [
     "EulerViews",
     "conjugate",
     "from_euler",
     "from_scipy",
+    "heading_deg",
     "multiply",
     "normalize",
     "rotate",
@@ -140,13 +141,33 @@ def from_scipy(rotation) -> NDArray[np.float64]:
     return np.asarray(rotation.as_quat())[..., [3, 0, 1, 2]]
 
 
-def to_frame(q_enu: ArrayLike, frame: str | EarthFrame) -> NDArray[np.float64]:
-    r"""Express sensor-to-ENU quaternions in ``frame``: q_NED = q_(ENU→NED) ⊗ q."""
+def to_frame(q_enu: ArrayLike, frame: str | EarthFrame,
+             declination_rad: float = 0.0) -> NDArray[np.float64]:
+    r"""Express sensor-to-ENU quaternions in ``frame`` (see :mod:`ahrskit.conventions`).
+
+    :math:`q_{ENU} = q_z(-D) \otimes q` and
+    :math:`q_{NED} = q_{ENU\to NED} \otimes q_z(-D) \otimes q \otimes q_x(π)` (body x forward,
+    y right, z down), with the declination :math:`D` in rad (east positive; 0 keeps
+    magnetic north).
+    """
     frame = EarthFrame.parse(frame)
     q_enu = _as_quat(q_enu)
-    if frame is EarthFrame.ENU:
-        return q_enu.copy()
-    return multiply(Q_ENU_TO_NED, q_enu)
+    return q_enu @ output_matrix(frame, declination_rad).T
+
+
+def heading_deg(q: ArrayLike, frame: str | EarthFrame = "ENU") -> NDArray[np.float64]:
+    r"""Compass heading (...,) in degrees of body-to-``frame`` quaternions ``q``.
+
+    The direction of the body x axis over the ground, 0° = north, clockwise, in [0, 360):
+    :math:`H = \operatorname{atan2}(x_{east}, x_{north})` of the first column of the rotation
+    matrix (:math:`90° - ψ_{ENU}`, :math:`ψ_{NED}`).
+    """
+    frame = EarthFrame.parse(frame)
+    w, x, y, z = np.moveaxis(_as_quat(q), -1, 0)
+    first = 1.0 - 2.0 * (y * y + z * z)  # x-axis component on earth x
+    second = 2.0 * (x * y + w * z)  # on earth y
+    east, north = (first, second) if frame is EarthFrame.ENU else (second, first)
+    return np.degrees(np.arctan2(east, north)) % 360.0
 
 
 # --------------------------------------------------------------------------------------

@@ -1,10 +1,11 @@
 r"""Filters of the package ``ahrs`` (M. García, pure Python) as ahrskit methods.
 
-* ``ahrs-ekf`` — ``ahrs.filters.EKF``, run in its NED frame. Its accelerometer model
-  expects the sign opposite to ahrskit's specific force (``-acc`` is passed), and its
-  magnetic reference defaults to Munich: ahrskit sets the dip angle from the data instead
-  (parameter ``magnetic_dip_deg``). Output converted
-  :math:`q_{ENU} = q_{NED\to ENU} \otimes q_{NED}`.
+* ``ahrs-ekf`` — ``ahrs.filters.EKF``, run in its NED frame with a body frame x-forward,
+  y-right, z-down: the samples are turned 180° about x (:math:`v_{FRD} = (v_x, -v_y,
+  -v_z)`). Its accelerometer model expects the sign opposite to ahrskit's specific force
+  (``-acc`` is passed), and its magnetic reference defaults to Munich: ahrskit sets the dip
+  angle from the data instead (parameter ``magnetic_dip_deg``). Output converted
+  :math:`q_{ENU} = q_{NED\to ENU} \otimes q_{NED} \otimes q_x(π)`.
 * ``ahrs-madgwick`` — ``ahrs.filters.Madgwick``; with a magnetometer its earth frame is
   North-West-Up: :math:`q_{ENU} = q_z(90°) \otimes q_{NWU}`.
 * ``ahrs-mahony`` — ``ahrs.filters.Mahony``; its magnetic reference ``[0, b_h, b_z]``
@@ -26,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ahrskit import quaternion
-from ahrskit.conventions import Q_ENU_TO_NED
+from ahrskit.conventions import Q_ENU_TO_NED, Q_FRD_TO_FLU
 from ahrskit.filters.base import MethodSpec, register
 from ahrskit.peers import import_peer
 
@@ -153,6 +154,10 @@ class _AhrsStream:
         raise NotImplementedError
 
 
+#: Sensor (x-forward, y-left, z-up) to body x-forward, y-right, z-down.
+_TO_FRD = np.array([1.0, -1.0, -1.0])
+
+
 class EkfStream(_AhrsStream):
     """``ahrs`` EKF in NED with the accelerometer sign flipped."""
 
@@ -175,16 +180,18 @@ class EkfStream(_AhrsStream):
     def _initial(self, a, m):
         if self.filter is None:
             self._make(a, m)
+        a, m = a * _TO_FRD, None if m is None else m * _TO_FRD
         if m is None:
             return acc2q(-a)
         q = ecompass(-a, m, frame="NED", representation="quaternion")
         return np.asarray(q) / np.linalg.norm(q)
 
     def _step(self, q, g, a, m, dt):
-        return self.filter.update(q, g, -a, m, dt=dt)
+        m = None if m is None else m * _TO_FRD
+        return self.filter.update(q, g * _TO_FRD, -a * _TO_FRD, m, dt=dt)
 
     def _to_enu(self, q):
-        return quaternion.multiply(Q_NED_TO_ENU, q)
+        return quaternion.multiply(quaternion.multiply(Q_NED_TO_ENU, q), Q_FRD_TO_FLU)
 
 
 class MadgwickStream(_AhrsStream):
