@@ -125,19 +125,45 @@ def check_units(
         )
 
 
+#: A median sample step above this (s) is taken for timestamps in another unit (< 2 Hz).
+MAX_MEDIAN_STEP_S = 0.5
+#: (smallest median step, unit, divisor to seconds) of the units a step of seconds is not in.
+_TIME_UNITS = ((1e6, "nanoseconds", "1e9"), (1e3, "microseconds", "1e6"),
+               (MAX_MEDIAN_STEP_S, "milliseconds", "1000"))
+
+
+def timestamps_s(t_s: ArrayLike, n: int | None = None) -> NDArray[np.float64]:
+    """``t_s`` as float64 seconds: datetime64 and timedelta64 become seconds since the first
+    sample; ``ValueError`` for a wrong shape or non-numeric values."""
+    t = np.asarray(t_s)
+    if t.dtype.kind in "mM":
+        if t.size == 0:
+            return np.zeros(0)
+        if np.any(np.isnat(t)):
+            raise ValueError("t_s contains NaT (a missing timestamp)")
+        t = (t - t.reshape(-1)[0]) / np.timedelta64(1, "ns") * 1e-9
+    try:
+        t = np.asarray(t, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"t_s must be numbers in s or datetime64; got dtype {t.dtype}") from None
+    if n is not None and t.shape != (n,):
+        raise ValueError(f"t_s must have shape ({n},) like the samples; got {t.shape}")
+    return t
+
+
 def sample_periods(n: int, rate_hz: float | None, t_s: ArrayLike | None) -> NDArray[np.float64]:
     """Per-sample periods ``dt`` (s, shape (N,)) from a rate or from timestamps.
 
-    ``dt[0]`` is the nominal period (the first sample has no predecessor).
+    ``dt[0]`` is the nominal period (the first sample has no predecessor). Timestamps in
+    datetime64 are converted; a median step above :data:`MAX_MEDIAN_STEP_S` is rejected as
+    timestamps in ms, µs or ns (the message names the fix; pass ``rate_hz`` for slower data).
     """
     if (rate_hz is None) == (t_s is None):
         raise ValueError("give exactly one of rate_hz (Hz) or t_s (timestamps in s)")
     if rate_hz is not None:
         rate = check_rate(rate_hz)
         return np.full(n, 1.0 / rate)
-    t = np.asarray(t_s, dtype=np.float64)
-    if t.shape != (n,):
-        raise ValueError(f"t_s must have shape ({n},) like the samples; got {t.shape}")
+    t = timestamps_s(t_s, n)
     if not np.all(np.isfinite(t)):
         raise ValueError("t_s contains NaN or inf")
     dt = np.diff(t)
@@ -147,6 +173,12 @@ def sample_periods(n: int, rate_hz: float | None, t_s: ArrayLike | None) -> NDAr
             f"t_s must increase strictly; t_s[{k + 1}] = {t[k + 1]} follows t_s[{k}] = {t[k]}"
         )
     first = float(np.median(dt)) if n > 1 else 0.01
+    for limit, unit, divisor in _TIME_UNITS:
+        if first > limit:
+            raise ValueError(
+                f"t_s must be in seconds; median step {round(first, 6)!r}: {unit}? "
+                f"divide by {divisor} (or pass rate_hz for data sampled below 2 Hz)"
+            )
     return np.concatenate([[first], dt])
 
 
