@@ -1,5 +1,10 @@
-"""Figures of evaluation results (matplotlib, Agg backend: files only, no display).
+"""Figures of estimates and evaluation results, written to files.
 
+Figures are :class:`matplotlib.figure.Figure` objects saved directly (no pyplot), so the
+caller's backend and open windows are left alone.
+
+* :func:`plot_estimate` — roll, pitch, yaw, compass heading over time of one estimate, with
+  the method's gyro bias and flags;
 * :func:`plot_error_series` — total / heading / inclination error over time, one line per
   method, for one trial;
 * :func:`plot_group_bars` — RMSE bars per method (three metrics) for one group of trials.
@@ -13,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["METRICS", "plot_error_series", "plot_group_bars"]
+__all__ = ["METRICS", "plot_error_series", "plot_estimate", "plot_group_bars"]
 
 #: (key, label) of the three BROAD errors.
 METRICS = (
@@ -23,13 +28,53 @@ METRICS = (
 )
 
 
-def _pyplot():
-    import matplotlib
+def _figure(rows: int, *, figsize, sharex: bool = True):
+    """A pyplot-free figure and its axes (saving needs no backend choice)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    fig = Figure(figsize=figsize, constrained_layout=True)
+    axes = fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0]
+    return fig, axes
 
-    return plt
+
+def plot_estimate(path: str | Path, est, title: str = "") -> Path:
+    """Save roll, pitch, yaw and compass heading (degrees) over time of an estimate.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output image (``.png``, ``.svg``, ... by suffix).
+    est : Estimate
+        With ``t_s`` (s); its ``gyr_bias`` (rad/s, drawn in °/s) and flags ``rest``,
+        ``acc_rejected``, ``mag_disturbed`` are drawn when the method reports them.
+    title : str
+        Figure title (e.g. the file name).
+    """
+    t = np.arange(len(est), dtype=float) if est.t_s is None else np.asarray(est.t_s)
+    diag = {est.method: est.diagnostics} if est.diagnostics else {}
+    rows = 3 + (2 if diag else 0)
+    fig, axes = _figure(rows, figsize=(9, 2.1 * rows))
+    euler = est.euler_deg
+    for k, name in enumerate(("roll", "pitch")):
+        axes[0].plot(t, euler[:, k], lw=0.8, label=name)
+    axes[0].set_ylabel("roll, pitch (°)")
+    axes[0].legend(loc="upper right", fontsize="small")
+    axes[1].plot(t, euler[:, 2], lw=0.8)
+    axes[1].set_ylabel(f"yaw {est.frame} (°)")
+    axes[2].plot(t, est.heading_deg, ".", ms=1.0)
+    axes[2].set_ylim(0, 360)
+    axes[2].set_yticks([0, 90, 180, 270, 360])
+    north = "true" if est.declination_rad else "magnetic"
+    axes[2].set_ylabel(f"heading (°, {north})")
+    for ax in axes[:3]:
+        ax.grid(True, alpha=0.3)
+    if diag:
+        _plot_diagnostics(axes[3], axes[4], t, diag)
+    axes[0].set_title(f"{title} — {est.method}" if title else est.method)
+    axes[-1].set_xlabel("time (s)")
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    return path
 
 
 def plot_error_series(
@@ -55,11 +100,9 @@ def plot_error_series(
         ``gyr_bias`` (N, 3) rad/s and the flags ``rest``, ``acc_rejected``, ``mag_disturbed``
         (N,) bool of the methods that report them: drawn in two extra panels.
     """
-    plt = _pyplot()
     diag = {m: d for m, d in (diagnostics or {}).items() if d}
     rows = 3 + (2 if diag else 0)
-    fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(9, 2.3 * rows),
-                             constrained_layout=True)
+    fig, axes = _figure(rows, figsize=(9, 2.3 * rows))
     if diag:
         _plot_diagnostics(axes[3], axes[4], t_s, diag)
     for ax, (_, label) in zip(axes[:3], METRICS, strict=True):
@@ -72,7 +115,6 @@ def plot_error_series(
     axes[-1].set_xlabel("time (s)")
     path = Path(path)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -114,11 +156,10 @@ def plot_group_bars(path: str | Path, means: Mapping[str, Mapping[str, float]], 
     title : str
         Figure title (the group name).
     """
-    plt = _pyplot()
     methods = list(means)
     x = np.arange(len(methods))
     width = 0.27
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(methods) + 2), 4), constrained_layout=True)
+    fig, (ax,) = _figure(1, figsize=(max(5.0, 1.2 * len(methods) + 2), 4))
     for i, (key, label) in enumerate(METRICS):
         ax.bar(x + (i - 1) * width, [means[m][key] for m in methods], width, label=label)
     ax.set_xticks(x, methods, rotation=30, ha="right")
@@ -128,5 +169,4 @@ def plot_group_bars(path: str | Path, means: Mapping[str, Mapping[str, float]], 
     ax.grid(True, axis="y", alpha=0.3)
     path = Path(path)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

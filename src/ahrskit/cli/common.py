@@ -47,7 +47,7 @@ def add_method_arguments(parser: argparse.ArgumentParser, *, many: bool) -> None
             "--method", action="append", dest="methods", metavar="M", help="method (repeatable)"
         )
     else:
-        parser.add_argument("--method", default="paper-ekf", help="method (default paper-ekf)")
+        parser.add_argument("--method", default="mekf", help="method (default mekf)")
     parser.add_argument(
         "--param",
         action="append",

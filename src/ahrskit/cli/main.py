@@ -10,6 +10,7 @@ from collections.abc import Sequence
 #: Subcommand name -> module defining ``add_parser(subparsers)``; the parser it returns has
 #: ``func(args) -> int`` set as a default.
 COMMANDS = {
+    "estimate": "ahrskit.cli.estimate",
     "demo": "ahrskit.cli.demo",
     "evaluate": "ahrskit.cli.evaluate",
     "tune": "ahrskit.cli.tune",

@@ -5,10 +5,20 @@ from __future__ import annotations
 import argparse
 import json
 
+#: The recommended methods (mean total RMSE on the 12 BROAD trials, docs/mekf-speed.md:
+#: mekf 1.497°, mekf-smoother 1.250°; paper-ekf 14.15°).
+RECOMMENDED = {"mekf": "live", "mekf-smoother": "recorded data"}
+#: How to install the optional peers (the project is on no package index).
+PEERS_HINT = "peers: .venv/bin/pip install -e '.[peers]'"
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``methods``."""
-    p = subparsers.add_parser("methods", help="list the estimation methods")
+    p = subparsers.add_parser(
+        "methods", help="list the estimation methods",
+        description="List every method: installed or not, streaming or offline, and which "
+        "to pick (mekf live, mekf-smoother for recorded data). " + PEERS_HINT,
+    )
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     p.set_defaults(func=run)
     return p
@@ -27,12 +37,14 @@ def method_table() -> list[dict[str, object]]:
         try:
             spec = get_method(name)
         except (ImportError, ValueError) as exc:
-            rows.append({"name": name, "summary": str(exc), "installed": False})
+            rows.append({"name": name, "summary": str(exc), "installed": False,
+                         "recommended": RECOMMENDED.get(name, "")})
             continue
         rows.append(
             {
                 "name": name,
                 "summary": spec.summary,
+                "recommended": RECOMMENDED.get(name, ""),
                 "installed": True,
                 "offline": spec.offline,
                 "uses_mag": spec.uses_mag,
@@ -49,13 +61,19 @@ def run(args) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="ahrskit methods")
-    for col in ("method", "installed", "streams", "summary"):
+    for col in ("method", "installed", "streams", "recommended for", "summary"):
         table.add_column(col)
     for r in rows:
         streams = ("yes" if r.get("stream") else "offline") if r["installed"] else ""
-        table.add_row(str(r["name"]), "yes" if r["installed"] else "no", streams, str(r["summary"]))
-    Console().print(table)
+        name = f"[bold]{escape(str(r['name']))}[/bold]" if r["recommended"] else escape(
+            str(r["name"]))
+        table.add_row(name, "yes" if r["installed"] else "no", streams,
+                      escape(str(r["recommended"])), escape(str(r["summary"])))
+    console = Console()
+    console.print(table)
+    console.print(escape(f"optional {PEERS_HINT}"), highlight=False)
     return 0

@@ -38,7 +38,8 @@ def import_peer(peer_module: str) -> ModuleType:
         also = f" (also {', '.join(repr(m) for m in methods[1:])})" if len(methods) > 1 else ""
         raise ValueError(
             f"method {methods[0]!r}{also} needs the optional extra ahrskit[peers] "
-            f"(pip install 'ahrskit[peers]', or pip install {package})"
+            "(in the project folder: .venv/bin/pip install -e '.[peers]'; "
+            f"or pip install {package})"
         ) from None
 
 

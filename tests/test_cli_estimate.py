@@ -1,0 +1,134 @@
+"""``ahrskit estimate``: files in, estimates equal to ahrskit.estimate out, in bounded memory."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+import ahrskit
+from ahrskit.cli.main import main
+from ahrskit.io import load, load_estimate, open_writer
+from tests.conftest import DATA
+
+EXCERPT = DATA / "broad_excerpt.hdf5"
+
+
+def _native_h5(path, rec, n=None):
+    """The recording as an ahrskit HDF5 recording with timestamps (appended in 3 blocks)."""
+    n = len(rec) if n is None else n
+    t = np.arange(n) / rec.rate_hz
+    with open_writer(path, device=None, rate_hz=rec.rate_hz) as w:
+        for part in np.array_split(np.arange(n), 3):
+            w.append(t[part], rec.gyr[part], rec.acc[part], rec.mag[part])
+    return path
+
+
+def test_estimate_file_equals_the_library_and_draws_a_figure(tmp_path, capsys):
+    out, fig = tmp_path / "est.h5", tmp_path / "fig.png"
+    assert main(["estimate", str(EXCERPT), "--out", str(out), "--plot", str(fig), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)  # exactly one JSON object on stdout
+    entry = report["files"]["broad_excerpt"]
+    rec = load(EXCERPT)
+    assert entry["samples"] == len(rec) and entry["method"] == "mekf"
+    assert entry["duration_s"] == pytest.approx(len(rec) / rec.rate_hz)
+    assert 0.0 <= entry["rest_fraction"] <= 1.0 and 0.0 <= entry["mag_used_fraction"] <= 1.0
+    assert entry["out"] == str(out) and entry["warnings"] == []
+    assert np.array_equal(load_estimate(out)["quat"], ahrskit.estimate(rec).quat)
+    assert fig.stat().st_size > 10_000 and fig.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_folder_options_and_no_overwrite(tmp_path, capsys):
+    data = tmp_path / "data"
+    data.mkdir()
+    rec = load(EXCERPT)
+    _native_h5(data / "a.h5", rec)
+    (data / "b.csv").write_text("not a recording\n")
+    out = tmp_path / "out"
+    args = ["estimate", str(data), "--out", str(out), "--frame", "NED", "--declination-deg",
+            "10", "--method", "paper-ekf", "--param", "gyr_noise_rad_s_sqrt_hz=0.01"]
+    assert main(args) == 1  # b.csv is bad: reported by name, a.h5 still done
+    err = capsys.readouterr().err
+    assert "b.csv" in err and "a.h5" in err
+    quat = np.loadtxt(out / "a.estimate.csv", delimiter=",", comments="#", skiprows=4)[:, 1:5]
+    expected = ahrskit.estimate(rec.gyr, rec.acc, rec.mag, t_s=np.arange(len(rec)) / rec.rate_hz,
+                                method="paper-ekf", frame="NED", declination_rad=np.radians(10),
+                                gyr_noise_rad_s_sqrt_hz=0.01).quat
+    assert np.allclose(quat, expected, atol=1e-15)
+    before = (out / "a.estimate.csv").stat().st_mtime_ns
+    assert main(args) == 2  # the output exists: refused before any work
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert (out / "a.estimate.csv").stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize("suffix", [".h5", ".csv"])
+def test_block_mode_equals_the_whole_recording(tmp_path, suffix):
+    rec = load(EXCERPT)
+    src = _native_h5(tmp_path / "long.h5", rec)
+    out = tmp_path / f"est{suffix}"
+    args = ["estimate", str(src), "--out", str(out), "--block-samples", "300",
+            "--quat-order", "xyzw", "--plot", str(tmp_path / "f.png")]
+    assert main(args) == 0
+    whole = ahrskit.estimate(load(src))
+    if suffix == ".h5":
+        with h5py.File(out) as f:
+            quat = np.stack([f[k][()] for k in ("q_w", "q_x", "q_y", "q_z")], axis=1)
+            heading = f["heading_deg"][()]
+            assert f.attrs["quat_order"] == "xyzw"
+    else:
+        lines = [line for line in out.read_text().splitlines() if not line.startswith("#")]
+        names = lines[0].split(",")
+        assert names[1:5] == ["q_x", "q_y", "q_z", "q_w"]
+        table = dict(zip(names, np.loadtxt(lines[1:], delimiter=",").T, strict=True))
+        quat = np.stack([table[k] for k in ("q_w", "q_x", "q_y", "q_z")], axis=1)
+        heading = table["heading_deg"]
+    assert np.allclose(quat, whole.quat, rtol=0, atol=1e-15)
+    assert np.allclose(heading, whole.heading_deg, atol=1e-9)
+
+
+def test_block_mode_refuses_the_smoother(tmp_path, capsys):
+    src = _native_h5(tmp_path / "long.h5", load(EXCERPT), 600)
+    args = ["estimate", str(src), "--out", str(tmp_path / "e.csv"), "--block-samples", "100",
+            "--method", "mekf-smoother"]
+    assert main(args) == 1
+    assert "cannot run in bounded memory" in capsys.readouterr().err
+
+
+def test_mat_output_and_bad_options(tmp_path, capsys):
+    from scipy.io import loadmat
+
+    out = tmp_path / "e.mat"
+    assert main(["estimate", str(EXCERPT), "--out", str(out)]) == 0
+    mat = loadmat(out)
+    assert np.allclose(mat["heading_deg"].ravel(), ahrskit.estimate(load(EXCERPT)).heading_deg)
+    for bad, message in [(["--param", "nope=1"], "nope"), (["--method", "kalman"], "unknown"),
+                         (["--out", str(tmp_path / "e.txt")], "unknown suffix")]:
+        assert main(["estimate", str(EXCERPT), *bad]) == 2
+        assert message in capsys.readouterr().err
+
+
+def test_methods_marks_the_recommended_and_names_the_extra(capsys):
+    assert main(["methods"]) == 0
+    text = capsys.readouterr().out
+    assert "recommended for" in text
+    assert next(line for line in text.splitlines() if "│ mekf " in line).count("live") == 1
+    assert ".venv/bin/pip install -e '.[peers]'" in text
+    rows = {r["name"]: r for r in json.loads(_run_json(capsys, ["methods", "--json"]))}
+    assert rows["mekf"]["recommended"] == "live"
+    assert rows["mekf-smoother"]["recommended"] == "recorded data"
+
+
+def _run_json(capsys, argv):
+    assert main(argv) == 0
+    return capsys.readouterr().out
+
+
+@pytest.mark.broad
+def test_every_broad_trial(broad_dir, tmp_path, capsys):
+    paths = sorted(broad_dir.glob("*.hdf5"))
+    assert main(["estimate", *map(str, paths), "--out", str(tmp_path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)["files"]
+    for path in paths:
+        est = load_estimate(tmp_path / f"{path.stem}.estimate.csv")
+        assert np.allclose(est["quat"], ahrskit.estimate(load(path)).quat, atol=1e-15)
+        assert report[path.stem]["samples"] == est["quat"].shape[0]
