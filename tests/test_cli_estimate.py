@@ -132,3 +132,46 @@ def test_every_broad_trial(broad_dir, tmp_path, capsys):
         est = load_estimate(tmp_path / f"{path.stem}.estimate.csv")
         assert np.allclose(est["quat"], ahrskit.estimate(load(path)).quat, atol=1e-15)
         assert report[path.stem]["samples"] == est["quat"].shape[0]
+
+
+def test_live_keeps_the_angles_and_says_why_no_window_opens(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out, fig = tmp_path / "angles.csv", tmp_path / "live.png"
+    argv = ["live", "--simulate", "--seconds", "1", "--sim-speed", "10", "--json", "--plot",
+            "--plot-out", str(fig), "--out", str(out)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary["method"] == "mekf"
+    assert "opens no window: no display" in captured.err and "--plot-out" in captured.err
+    rows = [line for line in out.read_text().splitlines() if not line.startswith("#")]
+    assert rows[0].startswith("t_s,q_w,q_x,q_y,q_z,roll_deg,pitch_deg,yaw_deg,heading_deg")
+    assert len(rows) - 1 == summary["updates"]
+    assert np.allclose(np.loadtxt(rows[-1:], delimiter=",")[5:8], summary["euler_deg"], atol=1e-3)
+    assert fig.read_bytes()[:4] == b"\x89PNG"
+    assert main(argv) == 2  # never overwritten without --force
+    assert "exists; pass --force" in capsys.readouterr().err
+
+
+def test_version_and_plain_text_help(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"ahrskit {ahrskit.__version__}"
+    for command in ("estimate", "evaluate", "tune", "methods", "live"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = capsys.readouterr().out
+        assert "``" not in text and ":func:" not in text and ":mod:" not in text, command
+
+
+def test_evaluate_names_a_tuned_method(capsys):
+    from ahrskit.cli.evaluate import tuned_labels
+
+    doc = {"trials": {"t": {"mekf": 1, "vqf": 2}}, "groups": {"g": {"mekf": 1}},
+           "mean": {"mekf": 1, "vqf": 2}}
+    shown = tuned_labels(doc, ["mekf"])
+    assert list(shown["mean"]) == ["mekf (tuned)", "vqf"]
+    assert list(shown["trials"]["t"]) == ["mekf (tuned)", "vqf"]
+    assert list(shown["groups"]["g"]) == ["mekf (tuned)"]

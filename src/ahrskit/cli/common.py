@@ -3,6 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import re
+
+#: reST roles (``:func:`x```) and inline literals (````x````) of docstrings.
+_REST = (re.compile(r":[a-z]+:`~?([^`]+)`"), re.compile(r"``([^`]+)``"))
+
+
+def plain_text(doc: str | None) -> str:
+    """A module docstring as plain help text: reST roles and double backquotes dropped."""
+    text = doc or ""
+    for pattern in _REST:
+        text = pattern.sub(r"\1", text)
+    return text
 
 
 def add_device_arguments(parser: argparse.ArgumentParser) -> None:

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ahrskit.cli.common import add_method_arguments
+from ahrskit.cli.common import add_method_arguments, plain_text
 
 METRIC_KEYS = ("total_deg", "heading_deg", "inclination_deg")
 
@@ -31,7 +31,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "evaluate",
         help="BROAD errors of methods on trials with a reference orientation",
-        description=__doc__,
+        description=plain_text(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("paths", nargs="+", metavar="PATH", help="trial files or folders of trials")
@@ -281,6 +281,17 @@ def markdown_table(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def tuned_labels(doc: dict[str, Any], tuned: Sequence[str]) -> dict[str, Any]:
+    """``doc`` with the methods run with a ``--params`` file shown as ``X (tuned)``."""
+
+    def relabel(res: dict[str, Any]) -> dict[str, Any]:
+        return {f"{m} (tuned)" if m in tuned else m: v for m, v in res.items()}
+
+    return {**doc, "trials": {t: relabel(r) for t, r in doc["trials"].items()},
+            "groups": {g: relabel(r) for g, r in doc["groups"].items()},
+            "mean": relabel(doc["mean"])}
+
+
 def print_tables(doc: dict[str, Any]) -> None:
     """Per-trial table and group means (rich) on stdout."""
     from rich.console import Console
@@ -348,14 +359,17 @@ def run(args) -> int:
             paths, methods, params, want_series=bool(args.plot), jobs=args.jobs, executor=executor
         )
     doc = summarize(per_trial, groups)
+    tuned = sorted({read_params_file(file)[0] for file in args.params})
+    if tuned:
+        doc["tuned"] = tuned
     if args.save:
         Path(args.save).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     if args.json:
         print(json.dumps(doc, indent=2))
     elif args.markdown:
-        print(markdown_table(doc))
+        print(markdown_table(tuned_labels(doc, tuned)))
     else:
-        print_tables(doc)
+        print_tables(tuned_labels(doc, tuned))
     if args.plot:
         files = write_plots(Path(args.plot), per_trial, doc)
         print(f"wrote {len(files)} figures to {args.plot}", file=sys.stderr)

@@ -1,17 +1,21 @@
 """``ahrskit live``: roll, pitch and yaw of a board (or the simulator), live in the terminal.
 
 A rich Live panel shows the attitude in degrees, the received rate and the problem
-counters; ``--plot`` adds a matplotlib window of the last seconds; ``--json`` prints a
-summary at the end (with the last attitude).
+counters; ``--plot`` adds a matplotlib window of the last seconds (when there is a
+display); ``--plot-out`` saves a figure of the whole run at the end; ``--out`` keeps the
+angles in a file as they come; ``--json`` prints a summary at the end (with the last
+attitude).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections import deque
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,7 +39,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     add_device_arguments(p)
     add_method_arguments(p, many=False)
-    p.add_argument("--plot", action="store_true", help="also plot the angles (matplotlib)")
+    p.add_argument("--plot", action="store_true",
+                   help="also plot the angles in a window (needs a display; see --plot-out)")
+    p.add_argument("--plot-out", metavar="FILE",
+                   help="save a figure of the angles of the whole run at the end (.png, .svg)")
+    p.add_argument("--out", metavar="FILE",
+                   help="keep the angles: t_s, quaternion, roll/pitch/yaw/heading (.csv, .h5)")
+    p.add_argument("--force", action="store_true", help="overwrite --out / --plot-out files")
     p.add_argument("--json", action="store_true", help="print a JSON summary at the end")
     p.add_argument(
         "--calibration", metavar="JSON", help="calibration (ahrskit calibrate's JSON) to apply"
@@ -172,6 +182,65 @@ class _Plot:
         self.plt.pause(0.001)
 
 
+def no_window_reason() -> str | None:
+    """Why a matplotlib window cannot open here (no display, a file-only backend), or None."""
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        return "no display (DISPLAY and WAYLAND_DISPLAY are unset, e.g. over ssh)"
+    import matplotlib
+
+    backend = str(matplotlib.get_backend()).lower()
+    if backend in ("agg", "pdf", "ps", "svg", "pgf", "cairo", "template"):
+        return f"matplotlib's backend {backend!r} draws to files only"
+    return None
+
+
+class _Keeper:
+    """The angles of the run: appended to ``--out`` as they come, kept for ``--plot-out``."""
+
+    def __init__(self, out: str | None, plot_out: str | None) -> None:
+        from ahrskit.cli.estimate_files import EstimateSink
+
+        self.sink = None if out is None else EstimateSink(Path(out))
+        self.plot_out = plot_out
+        self.t: list[float] = []
+        self.quats: list[np.ndarray] = []
+        self.method = ""
+
+    def add(self, items, estimator) -> None:
+        if not items or (self.sink is None and self.plot_out is None):
+            return
+        from ahrskit.api import Estimate
+
+        t = np.array([i[0] for i in items])
+        q = np.array([i[1] for i in items])
+        self.method = estimator.method
+        if self.sink is not None:
+            self.sink.append(Estimate(quat=q, method=estimator.method, params=estimator.params,
+                                      frame=estimator.frame.value, t_s=t))
+        if self.plot_out is not None:
+            self.t.extend(t)
+            self.quats.extend(q)
+
+    def close(self) -> None:
+        if self.sink is not None:
+            self.sink.close()
+        if self.plot_out is not None and self.t:
+            from ahrskit.api import Estimate
+            from ahrskit.plots import plot_estimate
+
+            est = Estimate(quat=np.array(self.quats), method=self.method, params=None,
+                           t_s=np.array(self.t))
+            plot_estimate(self.plot_out, est, title="ahrskit live")
+
+
+def _check_outputs(args) -> None:
+    for path in (args.out, args.plot_out):
+        if path is not None and Path(path).exists() and not args.force:
+            raise ValueError(f"{path} exists; pass --force to overwrite it")
+
+
 def run(args: argparse.Namespace) -> int:
     """Show the live attitude until --seconds, Ctrl-C, the end of a simulation or a disconnect."""
     from rich.console import Console
@@ -185,10 +254,19 @@ def run(args: argparse.Namespace) -> int:
         from ahrskit.calibration import as_calibration
 
         calibration = as_calibration(args.calibration)
+    _check_outputs(args)
     console = Console(stderr=args.json)
     rate = _RateMeter()
     att: _Attitude | None = None
-    plot = _Plot() if args.plot else None
+    plot = None
+    if args.plot:
+        reason = no_window_reason()
+        if reason is None:
+            plot = _Plot()
+        else:
+            print(f"ahrskit live: --plot opens no window: {reason}; "
+                  "use --plot-out FILE to save the figure instead", file=sys.stderr)
+    keeper = _Keeper(args.out, args.plot_out)
     interrupted = False
     with sigterm_as_interrupt():
         session = session_from_args(args)
@@ -205,6 +283,7 @@ def run(args: argparse.Namespace) -> int:
                         att = _Attitude(args.method, session.reader.rate_hz or 100.0, params,
                                         calibration)
                     items = att.feed(block)
+                    keeper.add(items, att.estimator)
                     rate.add(block.t_s)
                     if plot is not None:
                         plot.add(items)
@@ -219,6 +298,7 @@ def run(args: argparse.Namespace) -> int:
             interrupted = True
         finally:
             session.close()
+            keeper.close()
     summary = session.summary()
     summary.update(
         {

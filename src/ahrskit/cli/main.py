@@ -23,9 +23,13 @@ COMMANDS = {
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
+    from ahrskit import __version__
+
     parser = argparse.ArgumentParser(
-        prog="ahrskit", description="Attitude and heading from low-cost IMUs."
+        prog="ahrskit", description="Attitude and heading from low-cost IMUs.",
+        epilog="start with: ahrskit estimate my.csv --plot fig.png   (ahrskit COMMAND -h: help)",
     )
+    parser.add_argument("--version", action="version", version=f"ahrskit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS.values():
         importlib.import_module(module).add_parser(sub)

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ahrskit.cli.common import plain_text
 from ahrskit.cli.evaluate import add_parallel_arguments
 
 
@@ -34,7 +35,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "tune",
         help="find one parameter set minimising the mean total RMSE over trials",
-        description=__doc__,
+        description=plain_text(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("paths", nargs="+", metavar="PATH", help="trial files or folders of trials")
