@@ -260,7 +260,7 @@ def test_live_applies_a_calibration():
                         status=np.zeros(n, dtype=np.uint8))
     att = _Attitude("paper-ekf", 100.0, {}, cal)
     quats = np.array([q for _, q in att.feed(block)])
-    ref = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, calibration=cal).quat
+    ref = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, calibration=cal, method="paper-ekf").quat
     assert np.allclose(quats, ref, atol=1e-12)
-    plain = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0).quat
+    plain = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, method="paper-ekf").quat
     assert not np.allclose(quats, plain, atol=1e-6)
