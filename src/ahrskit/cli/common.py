@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 
 def _positive_number(what: str, unit: str):
@@ -38,6 +39,18 @@ def _positive_int(what: str):
         return value
 
     return parse
+
+
+#: reST roles (``:func:`x```) and inline literals (````x````) of docstrings.
+_REST = (re.compile(r":[a-z]+:`~?([^`]+)`"), re.compile(r"``([^`]+)``"))
+
+
+def plain_text(doc: str | None) -> str:
+    """A module docstring as plain help text: reST roles and double backquotes dropped."""
+    text = doc or ""
+    for pattern in _REST:
+        text = pattern.sub(r"\1", text)
+    return text
 
 
 def add_device_arguments(parser: argparse.ArgumentParser) -> None:
@@ -92,7 +105,7 @@ def add_method_arguments(parser: argparse.ArgumentParser, *, many: bool) -> None
             "--method", action="append", dest="methods", metavar="M", help="method (repeatable)"
         )
     else:
-        parser.add_argument("--method", default="paper-ekf", help="method (default paper-ekf)")
+        parser.add_argument("--method", default="mekf", help="method (default mekf)")
     parser.add_argument(
         "--param",
         action="append",

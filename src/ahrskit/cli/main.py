@@ -10,6 +10,7 @@ from collections.abc import Sequence
 #: Subcommand name -> module defining ``add_parser(subparsers)``; the parser it returns has
 #: ``func(args) -> int`` set as a default.
 COMMANDS = {
+    "estimate": "ahrskit.cli.estimate",
     "demo": "ahrskit.cli.demo",
     "evaluate": "ahrskit.cli.evaluate",
     "tune": "ahrskit.cli.tune",
@@ -24,9 +25,13 @@ COMMANDS = {
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
+    from ahrskit import __version__
+
     parser = argparse.ArgumentParser(
-        prog="ahrskit", description="Attitude and heading from low-cost IMUs."
+        prog="ahrskit", description="Attitude and heading from low-cost IMUs.",
+        epilog="start with: ahrskit estimate my.csv --plot fig.png   (ahrskit COMMAND -h: help)",
     )
+    parser.add_argument("--version", action="version", version=f"ahrskit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS.values():
         importlib.import_module(module).add_parser(sub)
