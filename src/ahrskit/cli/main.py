@@ -17,6 +17,7 @@ COMMANDS = {
     "record": "ahrskit.cli.record",
     "live": "ahrskit.cli.live",
     "methods": "ahrskit.cli.methods",
+    "view": "ahrskit.cli.view",
 }
 
 
