@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ahrskit.cli.common import add_device_arguments
+from ahrskit.cli.view import add_view_arguments
 
 KINDS = ("mag", "accel", "gyro")
 METHODS = ("ellipsoid", "minmax", "mean", "diagonal")
@@ -58,6 +59,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot", dest="plots", default=None, metavar="DIR", help="write plots into DIR")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     add_device_arguments(p)
+    add_view_arguments(p)  # device mode: --view shows the magnetometer sphere filling
     p.set_defaults(func=run)
     return p
 

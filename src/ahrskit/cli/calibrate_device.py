@@ -32,6 +32,7 @@ import numpy as np
 
 from ahrskit.cli.common import add_device_arguments
 from ahrskit.cli.record import sigterm_as_interrupt
+from ahrskit.cli.view import add_view_arguments, start_view
 
 #: Samples of the still capture (the paper's 100).
 STILL_SAMPLES = 100
@@ -76,6 +77,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="calibration.json", help="calibration JSON to write")
     parser.add_argument("--plots", default=None, help="folder of the Fig. 7 plots")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_view_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,10 +91,17 @@ def run(args: argparse.Namespace) -> int:
     interactive = not args.simulate and sys.stdin.isatty()
     with sigterm_as_interrupt():
         session, sim = _open(args)
+        view = start_view(args, "calibrate", "magnetometer calibration")
+        if view is not None:
+            from ahrskit.view.publish import CalibrationTap
+
+            session = CalibrationTap(session, view.feed)
         try:
             captures = _captures(session, sim, console, interactive)
         finally:
             session.close()
+            if view is not None:
+                view.close()
     cal, advice = _calibrate(
         captures,
         session,

@@ -18,6 +18,8 @@ import numpy as np
 
 from ahrskit.cli.common import add_device_arguments, add_method_arguments
 from ahrskit.cli.record import sigterm_as_interrupt
+from ahrskit.cli.view import add_view_arguments, start_view
+from ahrskit.view.publish import publish_block
 
 #: Panel refreshes per second.
 REFRESH_HZ = 4.0
@@ -40,6 +42,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--calibration", metavar="JSON", help="calibration (ahrskit calibrate's JSON) to apply"
     )
+    add_view_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -190,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
     att: _Attitude | None = None
     plot = _Plot() if args.plot else None
     interrupted = False
+    view = start_view(args, "live", f"live — {args.method}")
     with sigterm_as_interrupt():
         session = session_from_args(args)
         try:
@@ -208,6 +212,9 @@ def run(args: argparse.Namespace) -> int:
                     rate.add(block.t_s)
                     if plot is not None:
                         plot.add(items)
+                    if view is not None:
+                        publish_block(view.feed, att.estimator, items, block, session,
+                                      rate.rate_hz)
                     now = time.monotonic()
                     if now - last_draw >= 1.0 / REFRESH_HZ:
                         last_draw = now
@@ -219,6 +226,8 @@ def run(args: argparse.Namespace) -> int:
             interrupted = True
         finally:
             session.close()
+            if view is not None:
+                view.close()
     summary = session.summary()
     summary.update(
         {

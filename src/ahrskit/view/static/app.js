@@ -6,7 +6,7 @@ import { buildScene, enuToThree, sensorAxisEnu, threeToEnu } from "./scene.js";
 const $ = (id) => document.getElementById(id);
 const S = buildScene($("scene"));
 const RING = 2000;  // frame times and latencies kept for the API
-const frames = [], latencies = [];
+const frames = [], latencies = [], history = [];
 let shown = { i: -1, q: null, ref: null };  // what the model shows
 let pending = null;                          // newest state not yet on screen
 let pointCount = 0, coverage = null, received = 0;
@@ -120,7 +120,7 @@ function setupReplay(data) {
   $("scrub").max = String(n - 1);
   $("scrub").addEventListener("input", () => { seek(Number($("scrub").value)); });
   $("play").addEventListener("click", () => (play.on ? pause() : start()));
-  showCounters([["samples", data.n], ["shown every", `${data.stride}th`], ["method", data.method]]);
+  showCounters([["samples", data.n], ["sent every", `${data.stride} samples`], ["method", data.method]]);
   seek(0);
 }
 
@@ -171,6 +171,7 @@ function frame(now) {
     setModel(applied.q, applied.ref);
     shown = { i: applied.i, q: applied.q, ref: applied.ref || null, angles: applied.angles_deg };
     pending = null;
+    keep(history, [shown.i, threeToEnu(S.main.quaternion)]);
   }
   if (!replay) liveText(now);
   for (const p of [anglesPlot, headingPlot, errorPlot]) if (p) p.draw();
@@ -194,6 +195,7 @@ window.ahrskitView = {
   pointCount: () => pointCount,
   coverage: () => coverage,
   frameTimes: () => frames.slice(),
+  history: () => history.slice(),                           // [sample index, model quat] per frame
   latencies: () => latencies.slice(),
   errorPlotShown: () => errorPlot !== null && !$("plot-error").hidden,
   replayLength: () => (replay ? replay.t.length : 0),

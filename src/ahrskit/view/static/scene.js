@@ -53,7 +53,7 @@ function board(opacity) {
   const mat = (color) => new THREE.MeshLambertMaterial({ color, transparent: see, opacity,
                                                          depthWrite: !see });
   const g = new THREE.Group();
-  g.add(new THREE.Mesh(new THREE.BoxGeometry(1.6, 1.0, 0.06), mat(0x5e35b1)));
+  g.add(new THREE.Mesh(new THREE.BoxGeometry(1.6, 1.0, 0.06), mat(see ? 0x9e9e9e : 0x5e35b1)));
   const chip = new THREE.Mesh(new THREE.BoxGeometry(0.34, 0.34, 0.08), mat(0x212121));
   chip.position.set(0.15, 0, 0.07);
   g.add(chip);
@@ -109,11 +109,12 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
   sun.position.copy(vecEnuToThree([2, -3, 5]));
   scene.add(sun);
   const camera = new THREE.PerspectiveCamera(45, 1, 0.1, 100);
-  camera.position.copy(vecEnuToThree([2.6, -3.6, 2.4]));  // south-east, above: north is ahead
+  camera.position.copy(vecEnuToThree([3.4, -3.0, 2.6]));  // south-east, above: north ahead, east right
   camera.lookAt(0, 0, 0);
   scene.add(earthFrame());
   const main = board(1.0);
-  const ref = board(0.3);
+  const ref = board(0.3);  // the reference: translucent, a little larger, so both show
+  ref.scale.setScalar(1.12);
   ref.visible = false;
   scene.add(main, ref);
   const cloud = sphere(pointCapacity);

@@ -1,0 +1,151 @@
+"""The view in a real browser (headless Chromium): live stream, replay, calibration sphere.
+
+Skipped, naming what is missing, without selenium, chromium or chromium-driver. Screenshots
+go to the test's tmp folder.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from ahrskit import Estimator
+from ahrskit.view import LiveFeed, ViewServer, load_replay, replay_payload
+from ahrskit.view.publish import publish_block
+from tests._browser import open_browser, wait_for
+
+SNAPSHOT = "return window.ahrskitView.snapshot()"
+READY = "return Boolean(window.ahrskitView && window.ahrskitView.ready)"
+
+
+@pytest.fixture
+def browser(tmp_path):
+    driver = open_browser(tmp_path / "profile")
+    yield driver
+    driver.quit()
+
+
+def _open(browser, url: str) -> None:
+    browser.get(url)
+    wait_for(lambda: browser.execute_script(READY), what="window.ahrskitView.ready")
+
+
+def _stream_rot_z(feed: LiveFeed, quats: list, seconds: float = 3.0) -> None:
+    """One turn about z through the simulated board; every quaternion kept in ``quats``."""
+    from ahrskit.devices.session import open_simulated_session, simulated_config
+    from ahrskit.devices.simulator import simulated_counts
+
+    rng = np.random.default_rng(7)
+    cfg = simulated_config("MPU9250", rng)
+    counts = simulated_counts(cfg, seconds, 100, rng, "rot_z")
+    est = Estimator("mekf", rate_hz=100.0)
+    with open_simulated_session(cfg, counts) as session:
+        for block in session.blocks():
+            items = []
+            for k in range(len(block)):
+                q = est.update(block.gyr[k], block.acc[k], block.mag[k], dt=0.01)
+                quats.append(q)
+                items.append((float(block.t_s[k]), q))
+            publish_block(feed, est, items, block, session, 100.0)
+
+
+def test_live_board_follows_the_estimator_sample_for_sample(browser, tmp_path):
+    with ViewServer("live", port=0, title="test") as server:
+        _open(browser, server.url)
+        quats: list = []
+        _stream_rot_z(server.feed, quats)  # the page reads while the board turns
+        last = len(quats) - 1
+        wait_for(lambda: browser.execute_script(SNAPSHOT)["i"] == last, what="the last sample")
+        seen = dict(browser.execute_script("return window.ahrskitView.history()"))
+        browser.save_screenshot(str(tmp_path / "live.png"))
+    seen = {int(i): q for i, q in seen.items()}
+    assert last in seen and len(seen) >= 20, f"the page showed only {len(seen)} samples"
+    for i, q in seen.items():
+        np.testing.assert_allclose(q, quats[i], atol=1e-6, err_msg=f"sample {i}")
+    yaw_seen = np.degrees(np.unwrap([2 * np.arctan2(q[3], q[0]) for q in
+                                     (seen[i] for i in sorted(seen))]))
+    assert np.ptp(yaw_seen) > 180.0, "the board did not turn on the page"
+
+
+def test_replay_plays_broad_trial_with_reference_and_error(browser, tmp_path):
+    rep = load_replay("tests/data/broad_excerpt.hdf5", "mekf")
+    payload = replay_payload(rep)
+    with ViewServer("replay", port=0, replay=payload, title="broad excerpt") as server:
+        _open(browser, server.url)
+        view = "window.ahrskitView"
+        assert browser.execute_script(f"return {view}.replayLength()") == len(rep.quat)
+        assert browser.execute_script(f"return {view}.errorPlotShown()")
+        browser.execute_script(f"{view}.seek(1234)")
+        wait_for(lambda: browser.execute_script(f"return {view}.lastSampleIndex()") == 1234)
+        q, ref = browser.execute_script(f"return [{view}.lastQuat(), {view}.refQuat()]")
+        np.testing.assert_allclose(q, rep.quat[1234], atol=1e-8)
+        np.testing.assert_allclose(ref, rep.quat_ref[1234], atol=1e-8)
+        browser.execute_script(f"{view}.seek(0); {view}.play()")
+        moved = wait_for(lambda: browser.execute_script(f"return {view}.lastSampleIndex()") > 20,
+                         timeout_s=10, what="playback")
+        assert moved
+        browser.save_screenshot(str(tmp_path / "replay.png"))
+
+
+def _serve(cmd: list[str], logs) -> tuple[subprocess.Popen, str]:
+    """Start ``python -m ahrskit CMD`` (output to files in ``logs``) and return its address."""
+    out, err = logs / "stdout.txt", logs / "stderr.txt"
+    with open(out, "w") as fo, open(err, "w") as fe:
+        proc = subprocess.Popen([sys.executable, "-m", "ahrskit", *cmd], stdout=fo, stderr=fe)
+
+    def address():
+        m = re.search(r"view: open (http://\S+)", err.read_text())
+        if m is None and proc.poll() is not None:
+            raise AssertionError(f"{cmd} exited {proc.returncode}: {err.read_text()[-2000:]}")
+        return m and m.group(1)
+
+    try:
+        return proc, wait_for(address, timeout_s=60, what="the address of the page")
+    except BaseException:
+        _stop(proc)
+        raise
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def test_calibrate_simulate_view_fills_the_sphere(browser, tmp_path):
+    proc, url = _serve(["calibrate", "--simulate", "--view", "--view-port", "0", "--sim-speed",
+                        "4", "--out", str(tmp_path / "cal.json"), "--json"], tmp_path)
+    try:
+        _open(browser, url)
+        count = "return window.ahrskitView.pointCount()"
+        first = wait_for(lambda: browser.execute_script(count), what="magnetometer points")
+        later = wait_for(lambda: (n := browser.execute_script(count)) > first + 100 and n,
+                         what="more points")
+        assert later > first
+        browser.save_screenshot(str(tmp_path / "calibrate.png"))
+    finally:
+        _stop(proc)
+
+
+def test_live_simulate_view_command_serves_the_stream(browser, tmp_path):
+    proc, url = _serve(["live", "--simulate", "--seconds", "20", "--view", "--view-port", "0",
+                        "--json"], tmp_path)
+    try:
+        _open(browser, url)
+        # the first run in a fresh checkout compiles the streaming kernel (up to a minute)
+        snap = wait_for(lambda: (s := browser.execute_script(SNAPSHOT))["i"] > 50 and s,
+                        timeout_s=120, what="50 samples")
+        assert abs(np.linalg.norm(snap["q"]) - 1.0) < 1e-9
+        counters = browser.execute_script(
+            "return document.getElementById('counters').textContent")
+        assert "received" in counters and "CRC errors" in counters
+    finally:
+        _stop(proc)
