@@ -72,6 +72,33 @@ def test_live_board_follows_the_estimator_sample_for_sample(browser, tmp_path):
     assert np.ptp(yaw_seen) > 180.0, "the board did not turn on the page"
 
 
+def test_page_maps_enu_to_the_three_js_world(browser):
+    from ahrskit import quaternion
+    from ahrskit.view.frames import enu_to_three
+    from ahrskit.view.replay import Replay
+
+    poses_deg = np.array([[0, 0, 90], [90, 0, 0], [0, 0, 0], [20, -35, 130], [-60, 80, -10]])
+    q = quaternion.from_euler(*np.radians(poses_deg).T)
+    rep = Replay(np.arange(len(q), dtype=float), q, "poses", "known poses", {})
+    with ViewServer("replay", port=0, replay=replay_payload(rep)) as server:
+        _open(browser, server.url)
+        got = []
+        for k in range(len(q)):
+            browser.execute_script(f"window.ahrskitView.seek({k})")
+            wait_for(lambda k=k: browser.execute_script(
+                "return window.ahrskitView.lastSampleIndex()") == k)
+            got.append(browser.execute_script(
+                "const v = window.ahrskitView; return [v.threeQuat(), v.boardAxisEnu('x'), "
+                "v.boardAxisEnu('y'), v.boardAxisEnu('z')]"))
+    # yaw +90°: the board's x axis (forward) points north; roll +90°: its y axis points up
+    np.testing.assert_allclose(got[0][1], [0, 1, 0], atol=1e-7)
+    np.testing.assert_allclose(got[1][2], [0, 0, 1], atol=1e-7)
+    for k, (q3, *axes) in enumerate(got):
+        assert abs(np.dot(q3, enu_to_three(q[k]))) == pytest.approx(1.0, abs=1e-7)
+        for axis, e in zip(axes, np.eye(3), strict=True):
+            np.testing.assert_allclose(axis, quaternion.rotate(q[k], e), atol=1e-7)
+
+
 def test_replay_plays_broad_trial_with_reference_and_error(browser, tmp_path):
     rep = load_replay("tests/data/broad_excerpt.hdf5", "mekf")
     payload = replay_payload(rep)

@@ -88,7 +88,8 @@ function liveText(now) {
   showFlags(flags);
   const rows = [["rate (Hz)", fmt(counters.rate_hz, 1)], ["received", counters.received ?? "–"],
     ["dropped", counters.dropped ?? "–"], ["CRC errors", counters.crc_errors ?? "–"],
-    ["resyncs", counters.resyncs ?? "–"], ["shown sample", shown.i]];
+    ["resyncs", counters.resyncs ?? "–"]];
+  if (mode === "live") rows.push(["shown sample", shown.i]);
   if (mode === "calibrate") {
     rows.push(["mag points", pointCount]);
     rows.push(["coverage", coverage === null ? "–" : `${Math.round(100 * coverage)} %`]);
@@ -189,6 +190,7 @@ window.ahrskitView = {
   mode: () => mode,
   lastQuat: () => threeToEnu(S.main.quaternion),            // read back from the model
   refQuat: () => (S.ref.visible ? threeToEnu(S.ref.quaternion) : null),
+  threeQuat: () => { const q = S.main.quaternion; return [q.w, q.x, q.y, q.z]; },
   lastSampleIndex: () => shown.i,
   snapshot: () => ({ i: shown.i, q: threeToEnu(S.main.quaternion), received }),
   boardAxisEnu: (axis) => sensorAxisEnu(S.main, axis),     // a sensor axis, ENU coordinates
@@ -218,7 +220,9 @@ async function main() {
     setupReplay(await (await fetch("/replay.json")).json());
     $("status").textContent = "replay";
   } else {
-    if (mode === "calibrate") { S.main.visible = false; S.cloud.group.visible = true; }
+    if (mode === "calibrate") {
+      S.main.visible = false; S.cloud.group.visible = true; document.body.classList.add("calibrate");
+    }
     source = new EventSource("/events");
     source.onmessage = onMessage;
     source.onopen = () => { $("status").textContent = "live"; };
