@@ -131,7 +131,7 @@ class _Handler(BaseHTTPRequestHandler):
     server_view: ViewServer
     protocol_version = "HTTP/1.1"
 
-    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 (stdlib name)
+    def log_message(self, format: str, *args: Any) -> None:
         """Quiet: the terminal belongs to the command's own output."""
 
     def do_GET(self) -> None:
