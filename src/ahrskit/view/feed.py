@@ -43,6 +43,7 @@ class LiveFeed:
         self.count = 0
         self.flags: dict[str, Any] = {}
         self.counters: dict[str, Any] = {}
+        self.flags_time = -math.inf  # time.monotonic() of the last flags/counters refresh
         self.points: list[list[float]] = []
         self.ended = False
 

@@ -8,12 +8,16 @@ Both only store references and counters: the device loop never waits for a page.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from typing import Any
 
 from ahrskit.view.feed import LiveFeed, stream_flags
 
-__all__ = ["CalibrationTap", "publish_block", "stream_counters"]
+__all__ = ["FLAGS_PERIOD_S", "CalibrationTap", "publish_block", "stream_counters"]
+
+#: Wall-clock seconds between two refreshes of the flags and counters a page shows.
+FLAGS_PERIOD_S = 0.05
 
 
 def stream_counters(session, rate_hz: float | None = None) -> dict[str, Any]:
@@ -32,9 +36,16 @@ def stream_counters(session, rate_hz: float | None = None) -> dict[str, Any]:
 
 def publish_block(feed: LiveFeed, estimator, items, block, session,
                   rate_hz: float | None = None) -> None:
-    """Hand one block to the page: ``items`` are the ``(t_s, quat)`` of its samples."""
-    feed.flags = stream_flags(estimator, block.mag is not None)
-    feed.counters = stream_counters(session, rate_hz)
+    """Hand one block to the page: ``items`` are the ``(t_s, quat)`` of its samples.
+
+    The flags and counters (tens of µs to format) are refreshed at most every
+    ``FLAGS_PERIOD_S`` of wall time; the samples always go.
+    """
+    now = time.monotonic()
+    if now - feed.flags_time >= FLAGS_PERIOD_S:
+        feed.flags_time = now
+        feed.flags = stream_flags(estimator, block.mag is not None)
+        feed.counters = stream_counters(session, rate_hz)
     feed.push(items)
 
 

@@ -6,7 +6,7 @@ import { buildScene, enuToThree, sensorAxisEnu, threeToEnu } from "./scene.js";
 const $ = (id) => document.getElementById(id);
 const S = buildScene($("scene"));
 const RING = 2000;  // frame times and latencies kept for the API
-const frames = [], latencies = [], history = [];
+const frames = [], latencies = [], history = [], costs = [];
 let shown = { i: -1, q: null, ref: null };  // what the model shows
 let pending = null;                          // newest state not yet on screen
 let pointCount = 0, coverage = null, received = 0;
@@ -121,7 +121,7 @@ function setupReplay(data) {
   $("scrub").max = String(n - 1);
   $("scrub").addEventListener("input", () => { seek(Number($("scrub").value)); });
   $("play").addEventListener("click", () => (play.on ? pause() : start()));
-  showCounters([["samples", data.n], ["sent every", `${data.stride} samples`], ["method", data.method]]);
+  showCounters([["samples", data.n], ["stride", data.stride], ["method", data.method]]);
   seek(0);
 }
 
@@ -166,6 +166,7 @@ function advance(now) {
 // -- the frame loop ----------------------------------------------------------------------
 function frame(now) {
   requestAnimationFrame(frame);
+  const begin = performance.now();
   if (replay) advance(now);
   const applied = pending;
   if (applied) {
@@ -177,8 +178,9 @@ function frame(now) {
   if (!replay) liveText(now);
   for (const p of [anglesPlot, headingPlot, errorPlot]) if (p) p.draw();
   S.render();
-  const wall = performance.timeOrigin + performance.now();
+  const end = performance.now(), wall = performance.timeOrigin + end;
   keep(frames, wall);
+  keep(costs, end - begin);
   if (applied && applied.arrival_ms !== undefined) keep(latencies, [applied.i, wall - applied.arrival_ms]);
 }
 
@@ -197,6 +199,7 @@ window.ahrskitView = {
   pointCount: () => pointCount,
   coverage: () => coverage,
   frameTimes: () => frames.slice(),
+  frameCosts: () => costs.slice(),                          // ms of work in each frame
   history: () => history.slice(),                           // [sample index, model quat] per frame
   latencies: () => latencies.slice(),
   errorPlotShown: () => errorPlot !== null && !$("plot-error").hidden,

@@ -128,8 +128,11 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
     console.warn("no WebGL:", err);
     renderer = null;
   }
+  let size = "";
   const resize = () => {
     const w = container.clientWidth, h = container.clientHeight;
+    if (`${w}x${h}` === size) return;
+    size = `${w}x${h}`;
     camera.aspect = w / Math.max(h, 1);
     camera.updateProjectionMatrix();
     if (renderer) renderer.setSize(w, h);
@@ -139,6 +142,7 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
   return {
     webgl: renderer !== null, main, ref, cloud,
     render() {
+      resize();  // the layout may have changed (fonts, panels filled in)
       scene.updateMatrixWorld();
       if (renderer) renderer.render(scene, camera);
     },
