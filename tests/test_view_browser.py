@@ -22,9 +22,10 @@ SNAPSHOT = "return window.ahrskitView.snapshot()"
 READY = "return Boolean(window.ahrskitView && window.ahrskitView.ready)"
 
 
-@pytest.fixture
-def browser(tmp_path):
-    driver = open_browser(tmp_path / "profile")
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    """One browser for the module (starting one takes seconds); each test loads its page."""
+    driver = open_browser(tmp_path_factory.mktemp("chromium-profile"))
     yield driver
     driver.quit()
 
@@ -98,6 +99,16 @@ def test_page_maps_enu_to_the_three_js_world(browser):
             np.testing.assert_allclose(axis, quaternion.rotate(q[k], e), atol=1e-7)
 
 
+def test_page_states_that_it_is_exposed_beyond_loopback(browser):
+    with ViewServer("live", host="0.0.0.0", port=0) as server:
+        _open(browser, server.url)
+        banner = browser.find_element("id", "exposed")
+        assert banner.is_displayed() and "reachable from other machines" in banner.text
+    with ViewServer("live", port=0) as server:
+        _open(browser, server.url)
+        assert not browser.find_element("id", "exposed").is_displayed()
+
+
 def test_replay_plays_broad_trial_with_reference_and_error(browser, tmp_path):
     rep = load_replay("tests/data/broad_excerpt.hdf5", "mekf")
     payload = replay_payload(rep)
@@ -146,6 +157,7 @@ def _stop(proc: subprocess.Popen) -> None:
         proc.wait()
 
 
+@pytest.mark.slow  # a fresh `ahrskit` process and the simulated calibration: ~15 s
 def test_calibrate_simulate_view_fills_the_sphere(browser, tmp_path):
     proc, url = _serve(["calibrate", "--simulate", "--view", "--view-port", "0", "--sim-speed",
                         "4", "--out", str(tmp_path / "cal.json"), "--json"], tmp_path)
@@ -161,6 +173,7 @@ def test_calibrate_simulate_view_fills_the_sphere(browser, tmp_path):
         _stop(proc)
 
 
+@pytest.mark.slow  # a fresh `ahrskit` process: ~8 s (a minute when it compiles)
 def test_live_simulate_view_command_serves_the_stream(browser, tmp_path):
     proc, url = _serve(["live", "--simulate", "--seconds", "20", "--view", "--view-port", "0",
                         "--json"], tmp_path)
