@@ -9,7 +9,7 @@ const RING = 2000;  // frame times and latencies kept for the API
 const frames = [], latencies = [], history = [], costs = [];
 let shown = { i: -1, q: null, ref: null };  // what the model shows
 let pending = null;                          // newest state not yet on screen
-let pointCount = 0, coverage = null, received = 0;
+let pointCount = 0, coverage = null, received = 0, messages = 0;
 const points = [];                           // raw magnetometer samples, µT
 let replay = null;
 
@@ -51,6 +51,7 @@ function setModel(q, ref) {
 let lastText = 0, counters = {}, flags = {};
 function onMessage(ev) {
   const msg = JSON.parse(ev.data);
+  messages++;
   if (msg.ended) { $("status").textContent = "stream ended"; source.close(); return; }
   counters = msg.counters || counters;
   flags = msg.flags || flags;
@@ -197,6 +198,7 @@ window.ahrskitView = {
   snapshot: () => ({ i: shown.i, q: threeToEnu(S.main.quaternion), received }),
   boardAxisEnu: (axis) => sensorAxisEnu(S.main, axis),     // a sensor axis, ENU coordinates
   pointCount: () => pointCount,
+  messages: () => messages,                                 // event-stream messages received
   coverage: () => coverage,
   frameTimes: () => frames.slice(),
   frameCosts: () => costs.slice(),                          // ms of work in each frame
