@@ -6,6 +6,7 @@ import { buildScene, enuToThree, sensorAxisEnu, threeToEnu } from "./scene.js";
 const $ = (id) => document.getElementById(id);
 const S = buildScene($("scene"));
 const RING = 2000;  // frame times and latencies kept for the API
+const PLOT_PERIOD_MS = 33;  // the plots are redrawn at most ~30 times a second
 const frames = [], latencies = [], history = [], costs = [];
 let shown = { i: -1, q: null, ref: null };  // what the model shows
 let pending = null;                          // newest state not yet on screen
@@ -165,6 +166,7 @@ function advance(now) {
 }
 
 // -- the frame loop ----------------------------------------------------------------------
+let lastPlot = -Infinity;
 function frame(now) {
   requestAnimationFrame(frame);
   const begin = performance.now();
@@ -177,7 +179,10 @@ function frame(now) {
     keep(history, [shown.i, threeToEnu(S.main.quaternion)]);
   }
   if (!replay) liveText(now);
-  for (const p of [anglesPlot, headingPlot, errorPlot]) if (p) p.draw();
+  if (now - lastPlot >= PLOT_PERIOD_MS) {
+    lastPlot = now;
+    for (const p of [anglesPlot, headingPlot, errorPlot]) if (p) p.draw();
+  }
   S.render();
   const end = performance.now(), wall = performance.timeOrigin + end;
   keep(frames, wall);
