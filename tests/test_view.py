@@ -181,6 +181,11 @@ def test_view_options_of_live_and_calibrate(cmd):
     assert not plain.view and plain.host == "127.0.0.1" and plain.view_port == 8765
 
 
+def test_view_command_serves_a_recording_and_prints_where(capsys):
+    assert main(["view", EXCERPT, "--view-port", "0", "--seconds", "0.3"]) == 0
+    assert "view: open http://127.0.0.1:" in capsys.readouterr().err
+
+
 def test_view_command_rejects_a_missing_file(capsys):
     assert main(["view", "no/such/file.hdf5", "--view-port", "0"]) == 2
     assert "no such file" in capsys.readouterr().err

@@ -90,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
     plots = Path(getattr(args, "plots", None) or out.parent)
     interactive = not args.simulate and sys.stdin.isatty()
     with sigterm_as_interrupt():
-        session, sim = _open(args)
         view = start_view(args, "calibrate", "magnetometer calibration")
+        session, sim = _open(args)
         if view is not None:
             from ahrskit.view.publish import CalibrationTap
 
