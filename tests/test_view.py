@@ -85,6 +85,23 @@ def test_stream_flags_of_mekf_and_paper_ekf():
     assert stream_flags(paper, mag_given=False) == {"mag_used": False}
 
 
+def test_calibration_tap_passes_blocks_through_and_collects_points():
+    from types import SimpleNamespace
+
+    from ahrskit.view.publish import CalibrationTap
+
+    stats = SimpleNamespace(received=7, dropped=1, crc_errors=2, resyncs=0)
+    blocks = [SimpleNamespace(mag=np.full((3, 3), float(k))) for k in range(2)]
+    session = SimpleNamespace(reader=SimpleNamespace(stats=stats, rate_hz=100.0),
+                              blocks=lambda **kw: iter(blocks), name="sess")
+    feed = LiveFeed()
+    tap = CalibrationTap(session, feed)
+    assert list(tap.blocks(stop=None)) == blocks and tap.name == "sess"
+    assert len(feed.points) == 6
+    assert feed.counters == {"received": 7, "dropped": 1, "crc_errors": 2, "resyncs": 0,
+                             "rate_hz": 100.0}
+
+
 # -- server ----------------------------------------------------------------------------------
 def _get(url: str) -> tuple[str, bytes]:
     with urllib.request.urlopen(url, timeout=10) as r:

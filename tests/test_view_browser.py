@@ -129,6 +129,24 @@ def test_replay_plays_broad_trial_with_reference_and_error(browser, tmp_path):
         browser.save_screenshot(str(tmp_path / "replay.png"))
 
 
+@pytest.mark.broad
+def test_replay_of_a_full_broad_trial(browser, broad_dir, tmp_path):
+    rep = load_replay(broad_dir / "07_undisturbed_fast_rotation_B.hdf5", "mekf")
+    payload = replay_payload(rep)
+    view = "window.ahrskitView"
+    with ViewServer("replay", port=0, replay=payload, title="BROAD 07") as server:
+        _open(browser, server.url)
+        assert browser.execute_script(f"return {view}.errorPlotShown()")
+        k = len(payload["index"]) // 2
+        browser.execute_script(f"{view}.seek({k})")
+        i = payload["index"][k]
+        wait_for(lambda: browser.execute_script(f"return {view}.lastSampleIndex()") == i)
+        q, ref = browser.execute_script(f"return [{view}.lastQuat(), {view}.refQuat()]")
+        browser.save_screenshot(str(tmp_path / "broad07.png"))
+    np.testing.assert_allclose(q, rep.quat[i], atol=1e-8)
+    np.testing.assert_allclose(ref, rep.quat_ref[i], atol=1e-8)
+
+
 def _serve(cmd: list[str], logs) -> tuple[subprocess.Popen, str]:
     """Start ``python -m ahrskit CMD`` (output to files in ``logs``) and return its address."""
     out, err = logs / "stdout.txt", logs / "stderr.txt"
