@@ -70,7 +70,7 @@ export class Plot {
     let start = 0;
     while (start < n && this.t[start] < t0) start++;
     const step = Math.max(1, Math.floor((n - start) / (2 * w)));  // ~2 points per pixel
-    for (let k = 0; k < this.cols.length; k++) {
+    for (let k = this.cols.length - 1; k >= 0; k--) {  // the first series on top
       const col = this.cols[k];
       ctx.strokeStyle = this.colors[k];
       ctx.beginPath();
