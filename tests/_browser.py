@@ -19,9 +19,11 @@ CHROMEDRIVER = ("/usr/bin/chromedriver", "chromedriver")
 FLAGS = (
     "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
     "--disable-dev-shm-usage", "--window-size=1100,900",
 )
+#: WebGL without a GPU: ANGLE on SwiftShader (CPU rendering).
+WEBGL_FLAGS = ("--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader")
+NO_WEBGL_FLAGS = ("--disable-webgl", "--disable-3d-apis")
 
 
 def _find(names: tuple[str, ...]) -> str | None:
@@ -32,8 +34,9 @@ def _find(names: tuple[str, ...]) -> str | None:
     return None
 
 
-def open_browser(profile: Path):
-    """A selenium Chrome driver on headless Chromium with a fresh profile in ``profile``."""
+def open_browser(profile: Path, *, webgl: bool = True):
+    """A selenium Chrome driver on headless Chromium with a fresh profile in ``profile``
+    (``webgl=False``: a browser without WebGL)."""
     webdriver = pytest.importorskip(
         "selenium.webdriver", reason="selenium is not installed: pip install -e '.[dev]'"
     )
@@ -47,7 +50,7 @@ def open_browser(profile: Path):
                     "chromium-driver); the browser tests need a real browser")
     options = webdriver.ChromeOptions()
     options.binary_location = browser
-    for flag in (*FLAGS, f"--user-data-dir={profile}"):
+    for flag in (*FLAGS, *(WEBGL_FLAGS if webgl else NO_WEBGL_FLAGS), f"--user-data-dir={profile}"):
         options.add_argument(flag)
     return webdriver.Chrome(service=Service(executable_path=driver), options=options)
 

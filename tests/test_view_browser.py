@@ -99,6 +99,24 @@ def test_page_maps_enu_to_the_three_js_world(browser):
             np.testing.assert_allclose(axis, quaternion.rotate(q[k], e), atol=1e-7)
 
 
+@pytest.mark.slow  # a second browser: ~8 s
+def test_page_without_webgl_says_so_and_still_follows(tmp_path):
+    from ahrskit import quaternion
+
+    driver = open_browser(tmp_path / "profile", webgl=False)
+    try:
+        with ViewServer("live", port=0) as server:
+            _open(driver, server.url)
+            q = quaternion.from_euler(0.3, 0.2, 0.1)
+            server.feed.push([(0.0, q)])
+            wait_for(lambda: driver.execute_script(SNAPSHOT)["i"] == 0, what="the sample")
+            assert driver.execute_script("return window.ahrskitView.webgl") is False
+            assert driver.find_element("id", "nowebgl").is_displayed()
+            np.testing.assert_allclose(driver.execute_script(SNAPSHOT)["q"], q, atol=1e-12)
+    finally:
+        driver.quit()
+
+
 def test_page_states_that_it_is_exposed_beyond_loopback(browser):
     with ViewServer("live", host="0.0.0.0", port=0) as server:
         _open(browser, server.url)
