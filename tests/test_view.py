@@ -65,6 +65,13 @@ def test_feed_ring_overrun_is_counted_not_hidden():
     assert msg["skipped"] == 200 - 63
 
 
+def test_a_late_page_starts_at_the_newest_sample_without_counting_the_past_as_skipped():
+    feed = LiveFeed()
+    feed.push([(k * 0.01, _pose(k)) for k in range(500)])
+    msg = FeedCursor(feed).next_message()
+    assert msg["state"]["i"] == 499 and msg["skipped"] == 0
+
+
 def test_feed_skips_a_slot_the_writer_refilled_during_a_read():
     feed = LiveFeed(capacity=8)
     feed.push([(k * 0.01, _pose(k)) for k in range(5)])

@@ -62,6 +62,7 @@ def test_live_board_follows_the_estimator_sample_for_sample(browser, tmp_path):
         last = len(quats) - 1
         wait_for(lambda: browser.execute_script(SNAPSHOT)["i"] == last, what="the last sample")
         seen = dict(browser.execute_script("return window.ahrskitView.history()"))
+        latencies = [v for _, v in browser.execute_script("return window.ahrskitView.latencies()")]
         browser.save_screenshot(str(tmp_path / "live.png"))
     seen = {int(i): q for i, q in seen.items()}
     assert last in seen and len(seen) >= 20, f"the page showed only {len(seen)} samples"
@@ -70,6 +71,8 @@ def test_live_board_follows_the_estimator_sample_for_sample(browser, tmp_path):
     yaw_seen = np.degrees(np.unwrap([2 * np.arctan2(q[3], q[0]) for q in
                                      (seen[i] for i in sorted(seen))]))
     assert np.ptp(yaw_seen) > 180.0, "the board did not turn on the page"
+    # arrival (host clock) precedes the frame (the page's clock): the timestamps agree
+    assert len(latencies) >= 20 and min(latencies) > -20.0
 
 
 def test_page_maps_enu_to_the_three_js_world(browser):

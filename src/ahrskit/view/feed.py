@@ -76,7 +76,7 @@ class FeedCursor:
 
     def __init__(self, feed: LiveFeed, plot_hz: float = PLOT_HZ) -> None:
         self.feed = feed
-        self.next_index = 0
+        self.next_index = max(0, feed.count - 1)  # a page that opens late starts at the newest
         self.next_point = 0
         self.plot_period_s = 1.0 / plot_hz
         self.last_plot_t = -math.inf
