@@ -22,7 +22,9 @@ import numpy as np
 
 from ahrskit.cli.common import add_device_arguments, add_method_arguments
 from ahrskit.cli.record import sigterm_as_interrupt
+from ahrskit.cli.view import add_view_arguments, start_view
 from ahrskit.devices.protocol import STATUS_MAG_INVALID
+from ahrskit.view.publish import publish_block
 
 #: Panel refreshes per second.
 REFRESH_HZ = 4.0
@@ -54,6 +56,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--calibration", metavar="JSON", help="calibration (ahrskit calibrate's JSON) to apply"
     )
+    add_view_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -290,6 +293,7 @@ def run(args: argparse.Namespace) -> int:
                   "use --plot-out FILE to save the figure instead", file=sys.stderr)
     keeper = _Keeper(args.out, args.plot_out)
     interrupted = False
+    view = start_view(args, "live", f"live — {args.method}")
     with sigterm_as_interrupt():
         session = session_from_args(args)
         try:
@@ -309,6 +313,9 @@ def run(args: argparse.Namespace) -> int:
                     rate.add(block.t_s)
                     if plot is not None:
                         plot.add(items)
+                    if view is not None:
+                        publish_block(view.feed, att.estimator, items, block, session,
+                                      rate.rate_hz)
                     now = time.monotonic()
                     if now - last_draw >= 1.0 / REFRESH_HZ:
                         last_draw = now
@@ -321,6 +328,8 @@ def run(args: argparse.Namespace) -> int:
         finally:
             session.close()
             keeper.close()
+            if view is not None:
+                view.close()
     summary = session.summary()
     summary.update(
         {

@@ -20,6 +20,7 @@ COMMANDS = {
     "methods": "ahrskit.cli.methods",
     "formats": "ahrskit.cli.formats",
     "noise": "ahrskit.cli.noise",
+    "view": "ahrskit.cli.view",
 }
 
 
