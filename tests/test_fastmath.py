@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from ahrskit._fastmath import SINCOS_MAX_ARG, fast_asin, fast_atan2, fast_sincos
+from ahrskit._fastmath import SINCOS_MAX_ARG, fast_asin, fast_atan2, fast_sincos, fma
 from ahrskit._jit import njit
 
 
@@ -135,6 +135,29 @@ def test_pure_python_fallback_agrees():
     expected.append(fast_asin(0.9))
     assert values == expected
     assert values[0] == pytest.approx((math.sin(0.3), math.cos(0.3)), rel=3e-16)
+
+
+@njit(error_model="numpy", cache=False)
+def _fma(a, b, c):
+    return fma(a, b, c)
+
+
+def test_without_jit_special_values_and_fma_are_the_jits():
+    """JIT off behaves like the JIT: NaN for ±inf/NaN in sincos, fma rounded once."""
+    a, b, c = 1.0 + 2.0**-30, 1.0 - 2.0**-30, -1.0  # a·b + c = -2⁻⁶⁰ exactly; two roundings: 0
+    code = (
+        "import math; from ahrskit._fastmath import fast_sincos, fma; "
+        f"print(repr([fast_sincos(math.inf), fast_sincos(-math.inf), fast_sincos(math.nan), "
+        f"fast_sincos(2e6), fma({a!r}, {b!r}, {c!r}), fma(-0.0, 1.0, 0.0), fma(0.0, 1.0, -0.0)]))"
+    )
+    got = eval(_run_without_jit(code).replace("nan", "float('nan')"))
+    expected = [fast_sincos(math.inf), fast_sincos(-math.inf), fast_sincos(math.nan),
+                fast_sincos(2e6), _fma(a, b, c), _fma(-0.0, 1.0, 0.0), _fma(0.0, 1.0, -0.0)]
+    for g, e in zip(got[:4], expected[:4], strict=True):
+        assert all(math.isnan(x) for x in g + e)
+    assert got[4] == expected[4] == -(2.0**-60)
+    assert [math.copysign(1.0, x) for x in got[5:]] == [
+        math.copysign(1.0, x) for x in expected[5:]]
 
 
 # --- the streaming fast path built on these kernels (Estimator -> compiled entry point) -----

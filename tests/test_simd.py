@@ -92,3 +92,31 @@ def test_pure_python_fallback_agrees():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True).stdout
     assert eval(out) == [0.0, 2.0, 3.5, 5.0, 6.5, 0.0]
+
+
+def test_typers_reject_what_they_cannot_handle():
+    """A 2-D array, a float offset or a tuple for a vector: a typing error at compile time."""
+    import pytest
+
+    from ahrskit._jit import JIT_DISABLED
+
+    if JIT_DISABLED:
+        pytest.skip("AHRSKIT_DISABLE_JIT is set")
+    from numba.core.errors import TypingError
+
+    @njit(cache=False)
+    def load_2d(b):
+        return v4_load(b, 0)
+
+    @njit(cache=False)
+    def load_at_float(b):
+        return v4_load(b, 1.5)
+
+    @njit(cache=False)
+    def add_tuples(u):
+        return v4_add(u, u)
+
+    for kernel, arg in ((load_2d, np.zeros((2, 4))), (load_at_float, np.zeros(8)),
+                        (add_tuples, (1.0, 2.0, 3.0, 4.0))):
+        with pytest.raises(TypingError):
+            kernel(arg)

@@ -27,8 +27,8 @@ their flop count, matters. No ``%``/``fmod`` anywhere.
 
 Callers must be compiled with ``error_model="numpy"``: numba's default ("python") guards
 every float division with a zero test, which made these functions 4× slower. After editing
-this file, delete the numba caches of the modules that use it (``__pycache__/*.nbi``,
-``*.nbc``): numba's cache does not track changes of called functions.
+this file the caches of its users are dropped by :mod:`ahrskit._jit` (a hash of the kernel
+sources).
 
 Usage in a kernel::
 
@@ -43,12 +43,17 @@ Usage in a kernel::
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from decimal import Decimal, getcontext
+from fractions import Fraction
+from typing import Any, TypeVar
 
 from ahrskit._jit import JIT_DISABLED, njit
 
+F = TypeVar("F", bound=Callable[..., Any])
+
 __all__ = ["fast_asin", "fast_atan2", "fast_atan2_inline", "fast_sincos", "fast_sincos_inline",
-           "fma"]
+           "fma", "vectorised"]
 
 # --- coefficients printed by benchmarks/fit_fastmath.py (ascending powers of z = r²) ---
 _SIN_Z = (-0.16666666666666666, 0.008333333333330943, -0.0001984126983674967,
@@ -95,7 +100,11 @@ _INF = math.inf
 if JIT_DISABLED:
 
     def fma(a, b, c):
-        """``a * b + c`` (plain Python, with JIT off: two roundings, not one)."""
+        """``a * b + c`` with one rounding, as the JIT's (exact rational arithmetic)."""
+        if math.isfinite(a) and math.isfinite(b) and math.isfinite(c):
+            exact = Fraction(a) * Fraction(b) + Fraction(c)
+            if exact != 0:  # (an exact zero takes its sign from the IEEE sum)
+                return float(exact)
         return a * b + c
 
 else:
@@ -142,7 +151,7 @@ def fast_sincos(x):
     else:
         if not abs(x) < SINCOS_MAX_ARG:
             x = math.nan  # beyond the exact reduction, ±inf, NaN: no library call here
-        k = math.floor(x * _TWO_OVER_PI + 0.5)
+        k = math.floor(x * _TWO_OVER_PI + 0.5) if x == x else 0  # (NaN: any k, r is NaN)
         r = ((x - k * _PIO2_HI) - k * _PIO2_MID) - k * _PIO2_LO
     z = r * r
     z2 = z * z
@@ -220,19 +229,42 @@ def fast_asin(x):
     return fast_atan2(x, math.sqrt((1.0 - x) * (1.0 + x)))
 
 
-def _inlined(kernel):
-    """``kernel`` for numba IR inlining (``inline="always"``) into its callers.
+#: The kernels, as (module, qualified name), whose calls of the ``*_inline`` functions are
+#: inlined (see :func:`vectorised`).
+_VECTORISED: set[tuple[str, str]] = set()
 
-    A loop over an inlined call is one body for LLVM: its branches become selects and it
-    vectorises (4–8 samples per instruction with AVX2/AVX-512; a loop of called
-    :func:`fast_atan2` stays scalar). Same code, same results; only for loops over many
-    samples, as every inlined copy adds compile time.
+
+def vectorised(func: F) -> F:
+    """Mark the Python function ``func`` (before ``njit``) as a loop over many samples.
+
+    Inside a kernel so marked (and whatever it inlines), :func:`fast_atan2_inline` and
+    :func:`fast_sincos_inline` are inlined in numba's IR: a loop over an inlined call is one
+    body for LLVM, its branches become selects and it vectorises (4–8 samples per
+    instruction with AVX2/AVX-512; a loop of called :func:`fast_atan2` stays scalar).
+    Everywhere else they are calls to one compiled copy: a one-sample step inlining a dozen
+    of them would cost ~20 s of compilation for nothing. Same code, same bits either way.
     """
-    return njit(inline="always", error_model="numpy", cache=False)(
+    _VECTORISED.add((func.__module__, func.__qualname__))
+    return func
+
+
+def _inline_if_vectorised(expr: Any, caller_ir: Any, callee_ir: Any) -> bool:
+    """numba's inlining cost model (``njit(inline=...)``): True inside :func:`vectorised`.
+
+    numba asks once in the function that names the callee, and again in every function that
+    function is inlined into: the answer is True at the level of the vectorised kernel.
+    """
+    fid = caller_ir.func_id
+    return (fid.modname, fid.func_qualname) in _VECTORISED
+
+
+def _inlined_where_vectorised(kernel: Any) -> Any:
+    """``kernel`` inlined into :func:`vectorised` kernels, a call elsewhere."""
+    return njit(inline=_inline_if_vectorised, error_model="numpy", cache=False)(
         getattr(kernel, "py_func", kernel))
 
 
-#: :func:`fast_sincos` inlined into the caller (see :func:`_inlined`).
-fast_sincos_inline = _inlined(fast_sincos)
-#: :func:`fast_atan2` inlined into the caller (see :func:`_inlined`).
-fast_atan2_inline = _inlined(fast_atan2)
+#: :func:`fast_sincos`, inlined into :func:`vectorised` kernels, a call elsewhere.
+fast_sincos_inline = _inlined_where_vectorised(fast_sincos)
+#: :func:`fast_atan2`, inlined into :func:`vectorised` kernels, a call elsewhere.
+fast_atan2_inline = _inlined_where_vectorised(fast_atan2)

@@ -1,4 +1,4 @@
-"""The one place that defines how kernels are compiled.
+"""The one place that defines how kernels are compiled, and keeps numba's cache honest.
 
 Every compiled kernel in ahrskit is decorated with :func:`njit` from this module: numba's
 ``njit`` with ``cache=True`` (the second process start loads machine code from
@@ -7,30 +7,152 @@ re-association; and no fused multiply-add either: contraction depends on how the
 inlined, and the batch and streaming paths of a filter, the same functions arranged
 differently, must give the same bits).
 
+**Cache invalidation.** numba's disk cache notices edits to a cached function's own file
+only, not to the callees it inlined from other files. So the first import of this module
+hashes the text of every kernel source (:data:`KERNEL_SOURCES`) and compares the digest
+with the stamp written beside the caches (``__pycache__/kernel-sources.sha256`` in the
+package); when they differ, every numba cache file of the package (``*.nbi``, ``*.nbc``)
+is deleted before any kernel is loaded, and the new stamp written. A kernel may thus call
+kernels of any module: an edit anywhere in the kernel layer recompiles everything once.
+
+The first compilation in a process prints one line on stderr (numba's ``numba:compile``
+event, which a cache load does not raise): a fresh installation compiles for tens of
+seconds, and says so.
+
+**numba beyond its documented API** is used here only, and tested with the numba range
+pinned in ``pyproject.toml``: :func:`stream_entry` (``_nrt=False``), :func:`compiled_entry`
+and the :func:`buffer_at` intrinsic (numba's array model). ``ahrskit._simd`` and
+``ahrskit._fastmath.fma`` use numba's low-level extension API (``@intrinsic``, LLVM types).
+
 Set ``AHRSKIT_DISABLE_JIT=1`` to run every kernel as plain Python, for debugging and
 coverage.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 JIT_DISABLED = os.environ.get("AHRSKIT_DISABLE_JIT", "") not in ("", "0")
 
+PACKAGE_DIR = Path(__file__).resolve().parent
+#: Files and folders (relative to the package) holding compiled code; every module that
+#: imports this one must be among them (``tests/test_jit.py`` checks).
+KERNEL_SOURCES = ("_jit.py", "_fastmath.py", "_simd.py", "quaternion.py", "models.py",
+                  "validation.py", "filters")
+STAMP_NAME = "kernel-sources.sha256"
+
+
+def kernel_files(root: Path = PACKAGE_DIR) -> list[Path]:
+    """The ``.py`` files of :data:`KERNEL_SOURCES` under ``root``, sorted."""
+    files: list[Path] = []
+    for name in KERNEL_SOURCES:
+        path = root / name
+        files.extend(sorted(path.rglob("*.py")) if path.is_dir() else [path])
+    return [f for f in files if f.is_file()]
+
+
+def sources_digest(root: Path = PACKAGE_DIR) -> str:
+    """SHA-256 of the kernel sources' relative paths and texts (hex)."""
+    h = hashlib.sha256()
+    for f in kernel_files(root):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def cache_files(root: Path = PACKAGE_DIR) -> Iterator[Path]:
+    """numba's cache files (index ``*.nbi``, data ``*.nbc``) of the package.
+
+    Beside the sources (``__pycache__``), and under ``NUMBA_CACHE_DIR`` when it is set
+    (numba mirrors the source folders there).
+    """
+    roots = [root]
+    user_dir = os.environ.get("NUMBA_CACHE_DIR")
+    if user_dir:
+        roots.extend(d for d in Path(user_dir).rglob(root.name) if d.is_dir())
+    for r in roots:
+        for pattern in ("*.nbi", "*.nbc"):
+            yield from r.rglob(pattern)
+
+
+def refresh_cache(root: Path = PACKAGE_DIR) -> bool:
+    """Drop the package's numba caches if the kernel sources changed; True if dropped.
+
+    Compares :func:`sources_digest` with the stamp; on a difference deletes
+    :func:`cache_files` and writes the new stamp (atomically: concurrent processes at worst
+    delete and recompile twice). A read-only installation is left as it is.
+    """
+    stamp = root / "__pycache__" / STAMP_NAME
+    digest = sources_digest(root)
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        for f in cache_files(root):
+            f.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        tmp = stamp.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(digest)
+        tmp.replace(stamp)
+    except OSError:
+        return False
+    return True
+
+
 if JIT_DISABLED:
+    import functools
+
+    import numpy as np
+
+    def _as_compiled(func: F) -> F:
+        """``func`` run as compiled code would: no numpy floating-point warnings (a kernel
+        overflows to inf or makes NaN silently)."""
+
+        @functools.wraps(func)
+        def kernel(*args: Any, **kwargs: Any) -> Any:
+            with np.errstate(all="ignore"):
+                return func(*args, **kwargs)
+
+        kernel.py_func = func  # type: ignore[attr-defined]
+        return kernel  # type: ignore[return-value]
 
     def njit(*args: Any, **kwargs: Any) -> Any:
-        """Identity decorator (jit switched off by ``AHRSKIT_DISABLE_JIT=1``)."""
+        """The Python function, without numpy's float warnings (``AHRSKIT_DISABLE_JIT=1``)."""
         if len(args) == 1 and callable(args[0]) and not kwargs:
-            return args[0]
-        return lambda f: f
+            return _as_compiled(args[0])
+        return _as_compiled
 
 else:
+    import sys
+
     import numba
+    from numba.core import event
+
+    refresh_cache()
+
+    class _FirstCompileNotice(event.Listener):
+        """One line on stderr when a kernel of ahrskit compiles (never for a cache load)."""
+
+        shown = False
+
+        def on_start(self, ev: Any) -> None:
+            func = getattr(ev.data.get("dispatcher"), "py_func", None)
+            if not self.shown and getattr(func, "__module__", "").startswith("ahrskit."):
+                type(self).shown = True
+                print("ahrskit: compiling kernels for their first use (once: they are cached "
+                      "for later runs) ...", file=sys.stderr, flush=True)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _FirstCompileNotice())
 
     def njit(*args: Any, **kwargs: Any) -> Any:
         """``numba.njit`` with ahrskit's options (``cache=True``, no fastmath)."""
@@ -39,6 +161,35 @@ else:
         if len(args) == 1 and callable(args[0]):
             return numba.njit(**options)(args[0])
         return numba.njit(*args, **options)
+
+
+def stream_entry(func: F) -> F:
+    """Decorator of a streaming entry point: compiled without numba's runtime.
+
+    ``_nrt=False`` (a numba option outside its documented API, tested with the pinned numba
+    range): unboxing an array argument then allocates no reference-counted MemInfo, which
+    is a large part of a one-sample call. The kernel must allocate nothing: it reaches its
+    buffer by address (:func:`buffer_at`). Called through :func:`compiled_entry`.
+    """
+    if JIT_DISABLED:
+        return njit(func)
+    return njit(error_model="numpy", _nrt=False)(func)
+
+
+def compiled_entry(kernel: Any, signature: str) -> Callable[..., Any]:
+    """The machine-code entry point of ``kernel`` compiled for one explicit ``signature``.
+
+    Calling a numba dispatcher costs a type resolution of every argument; the entry point
+    (what ``Dispatcher.compile`` returns) skips it. Only for callers that guarantee the
+    argument types (float64 arrays of the declared dimensions: the entry point does not
+    check dtypes). Compiled on first use (loaded from numba's cache after the first
+    process), so that a program that never streams never compiles the streaming kernels.
+    With ``AHRSKIT_DISABLE_JIT=1`` it is the Python function.
+    """
+    compile_ = getattr(kernel, "compile", None)
+    if compile_ is None:
+        return kernel
+    return compile_(signature)
 
 
 #: Quaternions per block of a stream's output pool (see :func:`pool_append`).
@@ -92,8 +243,7 @@ def pool_append(b, slot, pool_address, quat):
     the last row, when the caller must hand over a new pool (rows once returned to a user
     are never written again). A returned row is a fresh quaternion without a per-sample
     allocation: a view costs the caller half of a copy. Plain Python, and compiled as a
-    called function for kernels (like :func:`buffer_at`: after editing either, clear the
-    numba caches of the kernels that use them).
+    called function for kernels.
     """
     if pool_address == 0:
         return 0

@@ -8,7 +8,8 @@ instruction where the machine has AVX (LLVM splits or scalarises it elsewhere, w
 results). The value lives in registers across loop iterations (a loop-carried tuple of eight
 floats is spilled to memory at every iteration).
 
-* :func:`v4_load` / :func:`v4_store` — ``b[o:o+4]`` of a float64 array (no bounds check);
+* :func:`v4_load` / :func:`v4_store` — ``b[o:o+4]`` of a 1-D C-contiguous float64 array
+  (no bounds check);
 * :func:`v4_fma` — :math:`λ v + a` per lane with one rounding (``llvm.fma``: the same bits
   as :func:`ahrskit._fastmath.fma` on each lane);
 * :func:`v4_scale` — :math:`s v`; :func:`v4_add`, :func:`v4_sub` — :math:`u ± v` (the same
@@ -21,9 +22,11 @@ Usage (compiled with ``error_model="numpy"``)::
         acc = v4_fma(lam[m], v4_load(b, 8 * m), acc)
     v4_store(b, 64, acc)
 
-With ``AHRSKIT_DISABLE_JIT=1`` the functions are plain Python on 4-tuples (two roundings in
-the multiply-add, like ``fma`` there). They are intrinsics, not cached functions: after an
-edit here, delete the numba caches of the modules that use them (``*.nbi``, ``*.nbc``).
+Each typer accepts exactly these argument types and rejects anything else (a numba typing
+error at compile time, not a miscompiled kernel). With ``AHRSKIT_DISABLE_JIT=1`` the
+functions are plain Python on 4-tuples, with the same one-rounding multiply-add as
+:func:`ahrskit._fastmath.fma`. They are intrinsics, not cached functions: an edit
+here drops the caches of their users (:mod:`ahrskit._jit`).
 """
 
 from __future__ import annotations
@@ -46,8 +49,10 @@ if JIT_DISABLED:
         b[o], b[o + 1], b[o + 2], b[o + 3] = v
 
     def v4_fma(lam, v, acc):
-        """``lam * v + acc`` per lane (two roundings with JIT off)."""
-        return tuple(lam * x + a for x, a in zip(v, acc, strict=True))
+        """``lam * v + acc`` per lane, one rounding."""
+        from ahrskit._fastmath import fma
+
+        return tuple(fma(lam, x, a) for x, a in zip(v, acc, strict=True))
 
     def v4_scale(v, s):
         """``s * v`` per lane."""
@@ -90,6 +95,15 @@ else:
         v = builder.insert_element(ir.Constant(_VEC, ir.Undefined), x, _I32(0))
         return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(_I32, 4), [0] * 4))
 
+    def _is_buffer(b, o) -> bool:
+        """A 1-D C-contiguous float64 array and an integer offset (what the typers take)."""
+        return (isinstance(b, types.Array) and b.dtype == types.float64 and b.ndim == 1
+                and b.layout == "C" and isinstance(o, types.Integer))
+
+    def _are(kind, *args) -> bool:
+        return all(a == f64x4 if kind == "v" else isinstance(a, (types.Float, types.Integer))
+                   for a in args)
+
     def _lanes_at(context, builder, arytype, ary, offset):
         data = context.make_array(arytype)(context, builder, ary).data
         return builder.bitcast(builder.gep(data, [offset]), _VEC.as_pointer())
@@ -97,6 +111,9 @@ else:
     @intrinsic
     def v4_load(typingctx, b, o):
         """``b[o:o+4]`` of a float64 array as one value (no bounds check)."""
+        if not _is_buffer(b, o):
+            return None
+
         def codegen(context, builder, sig, args):
             return builder.load(_lanes_at(context, builder, sig.args[0], *args), align=8)
 
@@ -105,6 +122,9 @@ else:
     @intrinsic
     def v4_store(typingctx, b, o, v):
         """``b[o:o+4] = v`` (no bounds check)."""
+        if not (_is_buffer(b, o) and _are("v", v)):
+            return None
+
         def codegen(context, builder, sig, args):
             ptr = _lanes_at(context, builder, sig.args[0], args[0], args[1])
             builder.store(args[2], ptr, align=8)
@@ -115,6 +135,9 @@ else:
     @intrinsic
     def v4_fma(typingctx, lam, v, acc):
         """``lam * v + acc`` per lane, one rounding (``llvm.fma.v4f64``)."""
+        if not (_are("s", lam) and _are("v", v, acc)):
+            return None
+
         def codegen(context, builder, sig, args):
             fn = cgutils.get_or_insert_function(
                 builder.module, ir.FunctionType(_VEC, [_VEC] * 3), "llvm.fma.v4f64")
@@ -125,6 +148,9 @@ else:
     @intrinsic
     def v4_scale(typingctx, v, s):
         """``s * v`` per lane."""
+        if not (_are("v", v) and _are("s", s)):
+            return None
+
         def codegen(context, builder, sig, args):
             return builder.fmul(args[0], _splat(builder, args[1]))
 
@@ -133,6 +159,9 @@ else:
     @intrinsic
     def v4_add(typingctx, u, v):
         """``u + v`` per lane."""
+        if not _are("v", u, v):
+            return None
+
         def codegen(context, builder, sig, args):
             return builder.fadd(args[0], args[1])
 
@@ -141,6 +170,9 @@ else:
     @intrinsic
     def v4_sub(typingctx, u, v):
         """``u - v`` per lane."""
+        if not _are("v", u, v):
+            return None
+
         def codegen(context, builder, sig, args):
             return builder.fsub(args[0], args[1])
 
@@ -149,6 +181,9 @@ else:
     @intrinsic
     def v4_of(typingctx, a, b, c, d):
         """The four floats as one value."""
+        if not _are("s", a, b, c, d):
+            return None
+
         def codegen(context, builder, sig, args):
             v = ir.Constant(_VEC, ir.Undefined)
             for lane, x in enumerate(args):
