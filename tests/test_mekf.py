@@ -1,4 +1,4 @@
-"""Tests of ``mekf`` / ``mekf-6d`` (issue 4): models, Jacobians, flags, consistency.
+"""Tests of ``mekf`` / ``mekf-6d``: models, Jacobians, flags, consistency.
 
 Simulated data come from a small local generator (exact quaternion integration of a
 piecewise-constant body rate), so every property is checked against a known truth.
@@ -17,6 +17,7 @@ from ahrskit import quaternion as Q
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2 as G
 from ahrskit.filters import get_method, make_params, mekf
 from ahrskit.metrics import broad_error_series
+from tests import _mekf_wrappers as W
 
 FIELD_UT = 50.0
 DIP_RAD = math.radians(65.0)
@@ -30,7 +31,7 @@ def integrate(omega, dt, q0=(1.0, 0.0, 0.0, 0.0)):
     q[0] = q0
     cur = np.array(q0, dtype=float)
     for k in range(1, n):
-        mekf.right_rotvec_inplace(cur, *(omega[k] * dt))
+        W.right_rotvec_inplace(cur, *(omega[k] * dt))
         q[k] = cur
     return q
 
@@ -94,16 +95,16 @@ def test_transition_matrix_matches_finite_differences(rng):
 
     def prop(q, b, v):
         q = q.copy()
-        mekf.right_rotvec_inplace(q, *((gyr - b) * dt))
+        W.right_rotvec_inplace(q, *((gyr - b) * dt))
         ae = Q.rotate(q, acc)
         return q, b, v + ae[:2] * dt, ae
 
     q1, b1, v1, ae = prop(q, b, v)
     r = np.empty(9)
-    mekf.rotation_matrix(q1, r)
+    W.rotation_matrix(q1, r)
     f = np.eye(8)
     a_blk, g_blk = np.empty(9), np.empty(6)
-    mekf.transition_blocks(r, ae, dt, a_blk, g_blk)
+    W.transition_blocks(r, ae, dt, a_blk, g_blk)
     f[0:3, 3:6] = a_blk.reshape(3, 3)
     f[6:8, 0:3] = g_blk.reshape(2, 3)
     eps = 1e-6
@@ -112,7 +113,7 @@ def test_transition_matrix_matches_finite_differences(rng):
         d = np.zeros(8)
         d[j] = eps
         qp = q.copy()
-        mekf.left_rotvec_inplace(qp, *d[:3])
+        W.left_rotvec_inplace(qp, *d[:3])
         q2, b2, v2, _ = prop(qp, b + d[3:6], v + d[6:])
         numeric[:, j] = _state_error(q2, b2, v2, q1, b1, v1) / eps
     # F takes R and ã at the end of the interval: exact to first order in Δt, the rest is
@@ -128,16 +129,16 @@ def test_covariance_propagation_equals_dense_product(rng):
     q = Q.normalize(rng.standard_normal(4))
     ae = np.array([0.5, -1.0, 9.7])
     r = np.empty(9)
-    mekf.rotation_matrix(q, r)
+    W.rotation_matrix(q, r)
     a_blk, g_blk = np.empty(9), np.empty(6)
-    mekf.transition_blocks(r, ae, dt, a_blk, g_blk)
+    W.transition_blocks(r, ae, dt, a_blk, g_blk)
     f = np.eye(8)
     f[0:3, 3:6] = a_blk.reshape(3, 3)
     f[6:8, 0:3] = g_blk.reshape(2, 3)
     qn = np.diag([1e-4] * 3 + [1e-6] * 3 + [1e-2] * 2) * dt
     expected = f @ p @ f.T + qn
     got = p.ravel().copy()
-    mekf.propagate_covariance(got, np.empty(64), r, ae, 1e-4, 1e-6, 1e-2, dt)
+    W.propagate_covariance(got, r, ae, 1e-4, 1e-6, 1e-2, dt)
     np.testing.assert_allclose(got.reshape(8, 8), expected, rtol=1e-12, atol=1e-12)
 
 
@@ -151,9 +152,9 @@ def test_heading_measurement_and_jacobian(rng):
     def z_of(delta, q_from=None):
         """Measurement at the estimate exp(-δ) ⊗ q_from (δ: error of the estimate)."""
         q_est = (q_true if q_from is None else q_from).copy()
-        mekf.left_rotvec_inplace(q_est, *(-np.asarray(delta)))
-        mekf.rotation_matrix(q_est, r)
-        mekf.heading_measurement(r, *m_s, out)
+        W.left_rotvec_inplace(q_est, *(-np.asarray(delta)))
+        W.rotation_matrix(q_est, r)
+        W.heading_measurement(r, *m_s, out)
         return out.copy(), q_est
 
     base, _ = z_of([0.0, 0.0, 0.0])
@@ -176,7 +177,7 @@ def test_heading_update_never_tilts(rng):
     p = (a @ a.T).ravel()
     p0 = p.copy().reshape(8, 8)
     dx = np.zeros(8)
-    mekf.heading_update(p, dx, np.empty(8), np.empty(8), 0.3, 2.4, 0.1, 0.5,
+    W.heading_update(p, dx, np.empty(8), 0.3, 2.4, 0.1, 0.5,
                         mekf.FROZEN_BY_MAG)
     assert dx[0] == 0.0 and dx[1] == 0.0 and dx[6] == 0.0 and dx[7] == 0.0
     assert dx[2] != 0.0
@@ -190,7 +191,7 @@ def test_tilt_error_drives_velocity_as_gravity():
     """A tilt error δθ_x makes the horizontal specific force show g·(0, -δθ_x)... via G."""
     r = np.eye(3).ravel()
     a_blk, g_blk = np.empty(9), np.empty(6)
-    mekf.transition_blocks(r, np.array([0.0, 0.0, G]), 1.0, a_blk, g_blk)
+    W.transition_blocks(r, np.array([0.0, 0.0, G]), 1.0, a_blk, g_blk)
     g_mat = g_blk.reshape(2, 3)
     np.testing.assert_allclose(g_mat @ [1e-3, 0, 0], [0.0, -G * 1e-3])
     np.testing.assert_allclose(g_mat @ [0, 1e-3, 0], [G * 1e-3, 0.0])
@@ -201,7 +202,7 @@ def test_projected_update_keeps_frozen_rows_and_psd(rng):
     p = (a @ a.T).ravel()
     dx = np.zeros(8)
     p0 = p.copy().reshape(8, 8)
-    mekf.projected_update(p, dx, np.empty(8), np.empty(8), 2, 0.1, 0.5, mekf.FROZEN_BY_MAG)
+    W.projected_update(p, dx, np.empty(8), 2, 0.1, 0.5, mekf.FROZEN_BY_MAG)
     assert dx[0] == 0.0 and dx[1] == 0.0 and dx[6] == 0.0 and dx[7] == 0.0
     assert dx[2] != 0.0
     pm = p.reshape(8, 8)
@@ -527,29 +528,35 @@ def test_broad_stationary_magnet_beats_vqf(broad_dir):
 
 
 # ----------------------------------------------------------------------------------------
-# Speed-related structure (issue 5): same results, one kernel module, streaming checks
+# Speed-related structure: same results, cached kernels, streaming checks
 # ----------------------------------------------------------------------------------------
 
 
-def test_all_kernels_live_in_one_module():
-    """numba's disk cache only tracks a cached function's own file: no compiled function of
-    mekf or mekf-smoother may be defined elsewhere than ``_mekf_kernels``."""
-    from ahrskit._jit import JIT_DISABLED
+def test_every_kernel_is_cached_in_a_kernel_source():
+    """Every compiled function of mekf and mekf-smoother is cached on disk, and defined in a
+    file whose edits drop the caches (``ahrskit._jit.KERNEL_SOURCES``)."""
+    from ahrskit._jit import JIT_DISABLED, kernel_files
 
     if JIT_DISABLED:
         pytest.skip("AHRSKIT_DISABLE_JIT is set")
+    import importlib
+    import inspect
+    from pathlib import Path
+
     from numba.core.registry import CPUDispatcher
 
-    from ahrskit.filters import _mekf_kernels, mekf_smoother
-
+    sources = set(kernel_files())
     found = 0
-    for module in (mekf, mekf_smoother, _mekf_kernels):
+    for name in ("layout", "geometry", "covariance", "step", "stream_kernels",
+                 "smoother_kernels"):
+        module = importlib.import_module(f"ahrskit.filters.mekf.{name}")
         for value in vars(module).values():
-            if isinstance(value, CPUDispatcher):
+            if isinstance(value, CPUDispatcher) and value.py_func.__module__ == module.__name__:
                 found += 1
-                assert value.py_func.__module__ == _mekf_kernels.__name__, value
-                # cached on disk (numba keeps a NullCache when caching is off)
-                assert type(value._cache).__name__ != "NullCache", value
+                assert Path(inspect.getfile(value.py_func)).resolve() in sources, value
+                if not value.targetoptions.get("inline", "never") == "always":
+                    # cached on disk (numba keeps a NullCache when caching is off)
+                    assert type(value._cache).__name__ != "NullCache", value
     assert found > 10
 
 
@@ -572,7 +579,7 @@ def test_projected_update_equals_joseph_form(rng, frozen):
     expected = i_kh @ p @ i_kh.T + r * np.outer(k, k)
     dx = np.full(8, 0.01)
     got = p.ravel().copy()
-    mekf.projected_update(got, dx, np.empty(8), np.empty(8), 6, 0.2, r, frozen)
+    W.projected_update(got, dx, np.empty(8), 6, 0.2, r, frozen)
     np.testing.assert_allclose(got.reshape(8, 8), expected, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(dx, 0.01 + k * (0.2 - 0.01), rtol=1e-12, atol=1e-15)
 
@@ -588,7 +595,7 @@ def test_heading_update_equals_joseph_form(rng):
     i_kh = np.eye(8) - np.outer(k, h)
     expected = i_kh @ p @ i_kh.T + r * np.outer(k, k)
     got = p.ravel().copy()
-    mekf.heading_update(got, np.zeros(8), np.empty(8), np.empty(8), 0.3, -1.1, 0.1, r, frozen)
+    W.heading_update(got, np.zeros(8), np.empty(8), 0.3, -1.1, 0.1, r, frozen)
     np.testing.assert_allclose(got.reshape(8, 8), expected, rtol=1e-12, atol=1e-12)
 
 
@@ -598,7 +605,7 @@ def test_small_angle_series_matches_libm():
         for axis in (np.array([1.0, 0, 0]), np.array([0.3, -0.5, 0.8]) / np.linalg.norm(
                 [0.3, -0.5, 0.8])):
             q = np.array([1.0, 0.0, 0.0, 0.0])
-            mekf.right_rotvec_inplace(q, *(angle * axis))
+            W.right_rotvec_inplace(q, *(angle * axis))
             expected = np.r_[math.cos(angle / 2), math.sin(angle / 2) * axis]
             np.testing.assert_allclose(q, expected, rtol=0, atol=3e-16)
 
@@ -650,7 +657,7 @@ def test_state_covariance_is_full_and_symmetric(motion):
 
 
 def test_small_atan2_series_matches_libm(rng):
-    from ahrskit.filters import _mekf_kernels as K
+    from ahrskit.filters import small_angles as K
 
     x = rng.uniform(0.1, 100.0, 2000)
     for y in (x * rng.uniform(-0.125, 0.125, 2000), x * rng.uniform(-5, 5, 2000)):

@@ -9,6 +9,7 @@ import pytest
 
 import ahrskit
 from ahrskit.filters import get_method, mekf_smoother
+from tests import _mekf_wrappers as W
 from tests.test_mekf import errors_deg, integrate, measure, smooth_rates
 
 
@@ -81,19 +82,6 @@ def test_registry_and_offline():
         ahrskit.Estimator("mekf-smoother", rate_hz=100.0)
 
 
-def test_cholesky_helpers(rng):
-    a = rng.standard_normal((8, 8))
-    p = a @ a.T + 8 * np.eye(8)
-    b = rng.standard_normal(8)
-    lmat = p.ravel().copy()
-    assert mekf_smoother.cholesky_inplace(lmat, 8)
-    x = b.copy()
-    mekf_smoother.cholesky_solve_inplace(lmat, 8, x)
-    np.testing.assert_allclose(p @ x, b, atol=1e-10)
-    bad = -np.eye(8).ravel()
-    assert not mekf_smoother.cholesky_inplace(bad, 8)
-
-
 def _unpack(row):
     p = np.zeros((8, 8))
     p[np.triu_indices(8)] = row
@@ -101,9 +89,10 @@ def _unpack(row):
 
 
 def test_backward_covariance_equals_dense_rts(sim):
-    """Packed storage, structured F, Cholesky gain and covariance step against numpy RTS."""
-    from ahrskit.filters import _mekf_kernels as K
+    """Packed storage, structured F, LDLᵀ gain and covariance step against numpy RTS."""
     from ahrskit.filters import mekf
+    from ahrskit.filters.mekf import layout as K
+    from ahrskit.filters.mekf.smoother_kernels import forward, smooth
 
     dt, _q, _bias, gyr, acc, mag = (x[:400] if isinstance(x, np.ndarray) and x.ndim == 2
                                     else x for x in sim)
@@ -112,7 +101,7 @@ def test_backward_covariance_equals_dense_rts(sim):
     q_out, d_out = np.empty((n, 4)), np.empty((n, K.DIAG_SIZE))
     c = mekf.coefficients(mekf_smoother.DEFAULT)
     dts = np.full(n, dt)
-    K.forward(mekf.initial_state(), c, gyr, acc, mag, True, dts, xp, xf, pf, q_out, d_out)
+    forward(mekf.initial_state(), c, gyr, acc, mag, True, dts, xp, xf, pf, q_out, d_out)
     # the forward pass is mekf's filter: same final covariance as the batch kernel
     state = mekf.initial_state()
     mekf.run(state, mekf.coefficients(mekf_smoother.DEFAULT), gyr, acc, mag, True,
@@ -120,15 +109,15 @@ def test_backward_covariance_equals_dense_rts(sim):
     np.testing.assert_allclose(_unpack(pf[-1]), state[K.S_P:K.S_P + 64].reshape(8, 8),
                                rtol=0, atol=1e-15)
     rest = d_out[:, K.D_REST] != 0.0
-    K.smooth(c, acc, dts, xp, xf, pf, q_out, d_out)
+    smooth(c, acc, dts, xp, xf, pf, q_out, d_out)
     ps = _unpack(pf[-1])
     sig = [np.sqrt(np.diag(ps)[:3])]
     params = mekf_smoother.DEFAULT
     for k in range(n - 2, -1, -1):
         r = np.empty(9)
-        mekf.rotation_matrix(xp[k + 1, :4].copy(), r)
+        W.rotation_matrix(xp[k + 1, :4].copy(), r)
         a_blk, g_blk = np.empty(9), np.empty(6)
-        mekf.transition_blocks(r, r.reshape(3, 3) @ acc[k + 1], dt, a_blk, g_blk)
+        W.transition_blocks(r, r.reshape(3, 3) @ acc[k + 1], dt, a_blk, g_blk)
         f = np.eye(8)
         f[0:3, 3:6] = a_blk.reshape(3, 3)
         f[6:8, 0:3] = g_blk.reshape(2, 3)

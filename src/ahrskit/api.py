@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from ahrskit import quaternion
 from ahrskit.conventions import EarthFrame
 from ahrskit.filters import get_method, make_params
+from ahrskit.filters.base import non_finite_message
 from ahrskit.validation import as_samples, check_rate, check_units, sample_periods
 
 __all__ = ["Estimate", "Estimator", "estimate"]
@@ -69,6 +71,7 @@ def estimate(
     frame: str = "ENU",
     calibration: Any = None,
     check_units: bool = True,
+    diagnostics: bool = True,
     **params: Any,
 ) -> Estimate:
     """Estimate orientation for a whole recording.
@@ -96,6 +99,9 @@ def estimate(
         Applied to the samples before fusion (see :mod:`ahrskit.calibration`).
     check_units : bool
         Reject data that are plainly in °/s, g or gauss (default True).
+    diagnostics : bool
+        Keep the per-sample diagnostics (default True); False returns none and needs less
+        memory (the built-in forward filters: 40 bytes a sample beside the input).
     **params
         Overrides of the preset's parameters; unknown names raise ``ValueError``.
     """
@@ -106,7 +112,8 @@ def estimate(
         gyr, acc, mag = _apply_calibration(calibration, gyr, acc, mag)
     dt = sample_periods(gyr.shape[0], rate_hz, t_s)
     p = make_params(spec, preset, **params)
-    quat, diagnostics = spec.batch(gyr, acc, mag if spec.uses_mag else None, dt, p)
+    options = {} if diagnostics or not spec.diagnostics_optional else {"diagnostics": False}
+    quat, diag = spec.batch(gyr, acc, mag if spec.uses_mag else None, dt, p, **options)
     times = (
         np.asarray(t_s, dtype=np.float64)
         if t_s is not None
@@ -117,7 +124,7 @@ def estimate(
         method=method,
         params=p,
         frame=frame_.value,
-        diagnostics=diagnostics,
+        diagnostics=diag if diagnostics else {},
         t_s=times,
     )
 
@@ -125,6 +132,20 @@ def estimate(
 _NDARRAY = np.ndarray
 _FLOAT64 = np.dtype(np.float64)
 _SHAPE3 = (3,)
+
+
+def _is_f64(dtype: np.dtype) -> bool:
+    """Native float64 (``is`` first: the common case; ``==`` for equal dtype objects)."""
+    return dtype is _FLOAT64 or dtype == _FLOAT64
+
+
+def _check_finite_sample(gyr: Any, acc: Any, mag: Any, dt: float) -> None:
+    """``ValueError`` (worded as by the compiled steps) for a sample with NaN/inf."""
+    total = gyr[0] + gyr[1] + gyr[2] + acc[0] + acc[1] + acc[2]
+    if mag is not None:
+        total += mag[0] + mag[1] + mag[2]
+    if not math.isfinite(total):
+        raise ValueError(non_finite_message(gyr, acc, mag, dt))
 
 
 def _one_sample(x: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -168,10 +189,21 @@ class Estimator:
     preset, frame, **params
         As in :func:`estimate`.
 
+    Notes
+    -----
+    Every method takes the same inputs and rejects the same way: a sample that is not three
+    finite numbers per sensor, or a ``dt`` not in (0, inf) s, raises ``ValueError`` and
+    leaves the state unchanged. :meth:`update_block` runs a chunk through the batch kernel
+    from the current state (the same bits as a loop of :meth:`update`), so a recording of
+    any length can be processed in blocks of bounded memory. An estimator can be copied
+    (``copy.deepcopy``) and pickled: the copy continues exactly where the original was.
+
     Examples
     --------
     >>> est = Estimator("paper-ekf", rate_hz=100.0)
     >>> q = est.update([0.0, 0.0, 0.0], [0.0, 0.0, 9.81])
+    >>> sorted(est.diagnostics)
+    ['acc_pitch', 'acc_roll', 'mag_yaw', 'sigma_att']
     """
 
     def __init__(
@@ -190,16 +222,35 @@ class Estimator:
         self.rate_hz = check_rate(rate_hz)
         self.frame = EarthFrame.parse(frame)
         self.params = make_params(self.spec, preset, **params)
+        self._start(self.spec.stream(self.params, 1.0 / self.rate_hz))
+
+    def _start(self, stream: Any) -> None:
+        """Attach ``stream`` and bind the per-sample path."""
         self._dt = 1.0 / self.rate_hz
-        self._stream = self.spec.stream(self.params, self._dt)
-        self._stream_update = self._stream.update
+        self._stream = stream
+        self._stream_update = stream.update
         self._ned = self.frame is EarthFrame.NED
         self._uses_mag = self.spec.uses_mag
-        bind = getattr(self._stream, "bind_update", None)
+        self._checks_finite = bool(getattr(stream, "checks_finite", False))
+        bind = getattr(stream, "bind_update", None)
         if bind is not None and not self._ned:
             # the stream's one-call fast path shadows the method below (same signature and
-            # behaviour; inputs it does not take go back to Estimator.update)
+            # behaviour; inputs it does not take go back to Estimator.update). It is bound to
+            # this stream's buffer: copies and unpickled estimators bind their own.
             self.update = bind(self._dt, self._uses_mag, self._update_any)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Method, rate, frame, parameters and the stream (not the bound fast path)."""
+        return {"spec_name": self.spec.name, "method": self.method, "rate_hz": self.rate_hz,
+                "frame": self.frame.value, "params": self.params,
+                "stream": _stream_snapshot(self._stream)}
+
+    def __setstate__(self, saved: dict[str, Any]) -> None:
+        self.spec = get_method(saved["spec_name"])
+        self.method, self.rate_hz = saved["method"], saved["rate_hz"]
+        self.frame, self.params = EarthFrame.parse(saved["frame"]), saved["params"]
+        self._start(_stream_restored(self.spec, self.params, 1.0 / self.rate_hz,
+                                     saved["stream"]))
 
     def _update_any(self, gyr, acc, mag, dt):
         return Estimator.update(self, gyr, acc, mag, dt)
@@ -214,33 +265,85 @@ class Estimator:
         """Take one sample (rad/s, m/s², µT; ``dt`` in s) and return the quaternion (4,).
 
         float64 arrays of shape (3,) go straight to the compiled step (a few type tests);
-        anything else (lists, other dtypes) is converted first. paper-ekf rejects NaN/inf
-        with ``ValueError`` (tested in its compiled step, at no cost). The result is a new
-        array, never written again (for the compiled methods a row of a block of 64 that
-        the stream fills in order).
+        anything else (lists, other dtypes) is converted first. NaN/inf raise
+        ``ValueError`` (for the compiled methods tested in their step, at no cost). The
+        result is a new array, never written again (for the compiled methods a row of a
+        block of 64 that the stream fills in order).
         """
         if not (type(gyr) is _NDARRAY and type(acc) is _NDARRAY and gyr.shape == _SHAPE3
-                and acc.shape == _SHAPE3 and gyr.dtype is _FLOAT64 and acc.dtype is _FLOAT64):
+                and acc.shape == _SHAPE3 and _is_f64(gyr.dtype) and _is_f64(acc.dtype)):
             gyr, acc = _one_sample(gyr, "gyr"), _one_sample(acc, "acc")
         if mag is not None:
             if not self._uses_mag:
                 mag = None
-            elif not (type(mag) is _NDARRAY and mag.shape == _SHAPE3
-                      and mag.dtype is _FLOAT64):
+            elif not (type(mag) is _NDARRAY and mag.shape == _SHAPE3 and _is_f64(mag.dtype)):
                 mag = _one_sample(mag, "mag")
         dt = self._dt if dt is None else _positive_dt(dt)
+        if not self._checks_finite:
+            _check_finite_sample(gyr, acc, mag, dt)
         q = self._stream_update(gyr, acc, mag, dt)
         if self._ned:
             return quaternion.to_frame(q, self.frame)
         return q
 
-    def get_state(self) -> NDArray[np.float64]:
-        """A copy of the filter state (restore with :meth:`set_state`)."""
+    def update_block(
+        self,
+        gyr: ArrayLike,
+        acc: ArrayLike,
+        mag: ArrayLike | None = None,
+        dt: ArrayLike | None = None,
+    ) -> NDArray[np.float64]:
+        """Take a block of samples (N, 3) and return the quaternions (N, 4); state carried.
+
+        Parameters
+        ----------
+        gyr, acc, mag : array (N, 3)
+            rad/s, m/s², µT (``mag`` optional, ignored by 6-D methods).
+        dt : float or array (N,), optional
+            Sample periods in s (default: ``1 / rate_hz``).
+
+        The compiled methods run their batch kernel from the current state: the result and
+        the state after it are those of N calls of :meth:`update`, at batch speed. Invalid
+        input raises ``ValueError`` before any sample is fused.
+        """
+        gyr, acc, mag = _prepare(gyr, acc, mag, check_unit=False)
+        if not self._uses_mag:
+            mag = None
+        n = gyr.shape[0]
+        if dt is None:
+            periods = np.full(n, self._dt)
+        else:
+            periods = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64),
+                                                           (n,)))
+            if not np.all((periods > 0.0) & np.isfinite(periods)):
+                raise ValueError("dt must be positive and finite (s) for every sample")
+        block = getattr(self._stream, "update_block", None)
+        if block is not None:
+            q = block(gyr, acc, mag, periods)
+        else:
+            q = np.array([self._stream_update(gyr[i], acc[i], None if mag is None else mag[i],
+                                              float(periods[i])) for i in range(n)])
+        return quaternion.to_frame(q, self.frame) if self._ned else q
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        """The last sample's diagnostics, named as in ``Estimate.diagnostics`` (units in
+        :data:`ahrskit.filters.glossary.GLOSSARY`); empty if the method has none."""
+        diag = getattr(self._stream, "diagnostics", None)
+        return dict(diag) if diag is not None else {}
+
+    def get_state(self) -> Any:
+        """A copy of the filter state: a named mapping (``state["gyr_bias"]``) that is also
+        its flat vector (``np.asarray(state)``) for the built-in methods; the peers' own
+        form for the peers. Restore with :meth:`set_state`."""
         return self._stream.get_state()
 
-    def set_state(self, state: ArrayLike) -> None:
-        """Restore a state from :meth:`get_state`."""
-        self._stream.set_state(np.asarray(state, dtype=np.float64))
+    def set_state(self, state: Any) -> None:
+        """Restore a state from :meth:`get_state` (a mapping of every slot, or the vector)."""
+        if isinstance(state, Mapping):
+            self._stream.set_state(state)
+        else:
+            self._stream.set_state(np.asarray(state, dtype=np.float64))
 
     def replace_params(self, **params: Any) -> Estimator:
         """A new estimator with some parameters changed (state starts fresh)."""
@@ -250,3 +353,24 @@ class Estimator:
             frame=self.frame.value,
             **{**dataclasses.asdict(self.params), **params},
         )
+
+
+def _stream_snapshot(stream: Any) -> Any:
+    """What restores ``stream``: the stream itself (pickled with the Estimator), or, for a
+    stream wrapping a library object that cannot be pickled (``copy_by_state``), its state.
+    """
+    if not getattr(stream, "restorable", True):
+        raise TypeError(f"{type(stream).__name__} cannot be copied or pickled: its library "
+                        "does not expose all of its state")
+    if getattr(stream, "copy_by_state", False):
+        return ("state", stream.get_state())
+    return ("pickled", stream)
+
+
+def _stream_restored(spec: Any, params: Any, dt_s: float, snapshot: Any) -> Any:
+    kind, value = snapshot
+    if kind == "pickled":
+        return value
+    stream = spec.stream(params, dt_s)
+    stream.set_state(value)
+    return stream

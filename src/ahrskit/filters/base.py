@@ -22,7 +22,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ahrskit._jit import POOL_SIZE
+from ahrskit._jit import POOL_SIZE, compiled_entry
+from ahrskit.filters.layout import Layout, State, state_vector
 
 __all__ = [
     "CompiledStream",
@@ -60,27 +61,6 @@ class Stream(Protocol):
         ...
 
 
-def compiled_entry(kernel: Any, signature: str) -> Callable[..., Any]:
-    """The machine-code entry point of ``kernel`` compiled for one explicit ``signature``.
-
-    Calling a numba dispatcher costs a type resolution of every argument; the entry point
-    skips it (~half the call overhead for a few array arguments). Only for callers that
-    guarantee the argument types (float64 arrays of the declared dimensions: the entry
-    point does not check dtypes). Compiled here, on first use (loaded from numba's cache
-    after the first process), so that a program that never streams never compiles the
-    streaming kernels. With ``AHRSKIT_DISABLE_JIT=1`` it is the Python function.
-
-    The streaming kernels are compiled without numba's runtime (``_nrt=False``): unboxing an
-    array argument then allocates no reference-counted MemInfo, ~0.1 µs a call less for
-    three samples. They allocate nothing and reach their buffer by address
-    (:func:`ahrskit._jit.buffer_at`), so they do not need it.
-    """
-    compile_ = getattr(kernel, "compile", None)
-    if compile_ is None:
-        return kernel
-    return compile_(signature)
-
-
 def non_finite_message(gyr: Any, acc: Any, mag: Any, dt_s: float) -> str:
     """The ``ValueError`` text for a streamed sample with NaN/inf (or a bad ``dt_s``)."""
     for name, value in (("gyr", gyr), ("acc", acc), ("mag", mag)):
@@ -104,12 +84,14 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
     :func:`ahrskit._jit.pool_append`) and return its row, or -1 (NaN/inf, or ``dt`` not in
     (0, inf): state unchanged) or -2 (an input not of length 3).
 
-    The closure is one Python call per sample. It sends 1-D float64 arrays (``ndim``/``dtype``
-    attribute reads; an entry point would misread any other layout) with a float ``dt`` to
-    the kernel, and everything else (lists, other dtypes, ``mag=None`` for a 9-D method,
-    ``dt=None``) to ``fallback`` (the Estimator's converting path, which also words the
-    errors). It returns the pool's row: a new (4,) array, never written again (a view of a
-    block of ``POOL_SIZE`` quaternions; a full block is replaced by a fresh one).
+    The closure is one Python call per sample. It sends 1-D float64 arrays of native byte order
+    (``ndim``/``dtype`` attribute reads; ``dtype is`` first, ``==`` for the equal but distinct
+    dtype objects of e.g. ``scipy.io.loadmat``; an entry point would misread any other layout)
+    of any stride with a float ``dt`` to the kernel, and everything else (lists, other dtypes,
+    ``mag=None`` for a 9-D method, ``dt=None``) to ``fallback`` (the Estimator's converting
+    path, which also words the errors). It returns the pool's row: a new (4,) array, never
+    written again (a view of a block of ``POOL_SIZE`` quaternions; a full block is replaced by a
+    fresh one).
     """
     f64, address, last = _FLOAT64, buf.ctypes.data, POOL_SIZE - 1
     pool = np.empty((POOL_SIZE, 4))
@@ -119,8 +101,10 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
         nonlocal pool, pool_address
         # one flat test (a mag or dt of None, lists, other dtypes: all to fallback)
         try:
-            if (gyr.ndim != 1 or acc.ndim != 1 or mag.ndim != 1 or gyr.dtype is not f64
-                    or acc.dtype is not f64 or mag.dtype is not f64 or type(dt) is not float):
+            if (gyr.ndim != 1 or acc.ndim != 1 or mag.ndim != 1 or type(dt) is not float
+                    or (gyr.dtype is not f64 and gyr.dtype != f64)
+                    or (acc.dtype is not f64 and acc.dtype != f64)
+                    or (mag.dtype is not f64 and mag.dtype != f64)):
                 return fallback(gyr, acc, mag, dt)
         except AttributeError:
             return fallback(gyr, acc, mag, dt)
@@ -138,8 +122,9 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
     def update_6d(gyr, acc, mag=None, dt=dt_default_s):
         nonlocal pool, pool_address
         try:
-            if (gyr.ndim != 1 or acc.ndim != 1 or gyr.dtype is not f64 or acc.dtype is not f64
-                    or type(dt) is not float):
+            if (gyr.ndim != 1 or acc.ndim != 1 or type(dt) is not float
+                    or (gyr.dtype is not f64 and gyr.dtype != f64)
+                    or (acc.dtype is not f64 and acc.dtype != f64)):
                 return fallback(gyr, acc, None, dt)
         except AttributeError:
             return fallback(gyr, acc, None, dt)
@@ -158,15 +143,26 @@ def fast_stream_update(step9: Any, step6: Any, buf: NDArray[np.float64],
 
 
 class CompiledStream:
-    """:meth:`update` and :meth:`bind_update` of a stream built on compiled entry points.
+    """A stream built on compiled entry points and one float64 buffer.
 
-    Subclasses set ``_buf`` (the float64 buffer the kernels work on), ``_q`` (its quaternion,
-    a view of ``_buf``) and ``_step9``, ``_step6`` (:func:`compiled_entry` of kernels with
-    the calling convention of :func:`fast_stream_update`).
+    Subclasses set the class attributes ``STATE`` and ``DIAGNOSTICS`` (their
+    :class:`~ahrskit.filters.layout.Layout`), ``B_D`` and ``B_Q`` (offsets of the
+    diagnostics and the quaternion in the buffer) and ``run`` (the method's batch kernel,
+    ``run(state, coeffs, gyr, acc, mag, has_mag, dt, q_out, d_out)``), and in ``__init__``
+    ``_buf`` (the buffer), ``_coeffs`` (the coefficient vector) and ``_step9``, ``_step6``
+    (:func:`compiled_entry` of kernels with the calling convention of
+    :func:`fast_stream_update`). The state is ``_buf[:STATE.size]``.
     """
 
+    STATE: Layout
+    DIAGNOSTICS: Layout
+    B_D: int
+    B_Q: int
+    run: Callable[..., None]
+    #: The entry points reject non-finite samples themselves.
+    checks_finite = True
     _buf: NDArray[np.float64]
-    _q: NDArray[np.float64]
+    _coeffs: NDArray[np.float64]
     _step9: Callable[..., int]
     _step6: Callable[..., int]
 
@@ -186,7 +182,52 @@ class CompiledStream:
             raise ValueError("update() takes one sample: gyr, acc (and mag) of shape (3,)")
         if status < 0:
             raise ValueError(non_finite_message(gyr, acc, mag, dt_s))
-        return self._q.copy()
+        return self._buf[self.B_Q:self.B_Q + 4].copy()
+
+    def update_block(self, gyr, acc, mag, dt_s):
+        """Samples (N, 3) with periods ``dt_s`` (N,) -> quaternions (N, 4), state carried.
+
+        The batch kernel started from the stream's state: the same bits as N calls of
+        :meth:`update` (inputs validated by the caller: C-contiguous, finite).
+        """
+        state = self.state_array()
+        q_out, d_out = run_batch_kernel(type(self).run, state, self._coeffs,
+                                        self.DIAGNOSTICS.size, gyr, acc, mag, dt_s)
+        self._restore_state(state)
+        self._buf[self.B_D:self.B_D + self.DIAGNOSTICS.size] = d_out[-1]
+        self._buf[self.B_Q:self.B_Q + 4] = q_out[-1]
+        return q_out
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        """The last sample's diagnostics, named (as one row of ``Estimate.diagnostics``)."""
+        return self.DIAGNOSTICS.unpack(self._buf[self.B_D:self.B_D + self.DIAGNOSTICS.size])
+
+    def state_array(self) -> NDArray[np.float64]:
+        """A copy of the state vector (layout ``STATE``)."""
+        return self._buf[:self.STATE.size].copy()
+
+    def get_state(self) -> State:
+        """The state as a named mapping that is also its vector (see :class:`State`)."""
+        return State(self.STATE, self.state_array())
+
+    def set_state(self, state: Any) -> None:
+        """Restore a state from :meth:`get_state` (or a mapping of every slot, or a vector)."""
+        self._restore_state(state_vector(self.STATE, state))
+
+    def _restore_state(self, vector: NDArray[np.float64]) -> None:
+        self._buf[:self.STATE.size] = vector
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The buffer (state, coefficients, outputs); entry points are looked up again."""
+        return {"buf": self._buf.copy(), "coeffs": self._coeffs.copy()}
+
+    def __setstate__(self, saved: dict[str, Any]) -> None:
+        self._buf, self._coeffs = saved["buf"], saved["coeffs"]
+        self._bind_entries()
+
+    def _bind_entries(self) -> None:
+        raise NotImplementedError
 
     def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
         """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
@@ -225,6 +266,8 @@ class MethodSpec:
         Whether the magnetometer is fused when given.
     offline : bool
         True when the method looks at future samples (smoothers).
+    diagnostics : tuple of str
+        Names of ``Estimate.diagnostics`` (all in :data:`ahrskit.filters.glossary.GLOSSARY`).
     """
 
     name: str
@@ -236,24 +279,49 @@ class MethodSpec:
     uses_mag: bool = True
     offline: bool = False
     diagnostics: tuple[str, ...] = field(default_factory=tuple)
+    #: ``batch`` takes ``diagnostics=False`` (then returns no diagnostics, using less memory).
+    diagnostics_optional: bool = False
 
 
 #: Stand-in magnetometer array for compiled loops run without one (never read).
 NO_MAG = np.zeros((1, 3))
 
 
-def run_batch_kernel(run, state, coeffs, diag_size, gyr, acc, mag, dt_s):
+#: Samples per call of a batch kernel when no diagnostics are kept (their rows are reused).
+CHUNK = 16384
+
+
+def run_batch_kernel(run, state, coeffs, diag_size, gyr, acc, mag, dt_s, diagnostics=True):
     """Allocate the outputs and call a compiled batch loop.
 
     ``run(state, coeffs, gyr, acc, mag, has_mag, dt_s, q_out, d_out)`` is the loop of a
-    method's step kernel; returns ``(q_out (N, 4), d_out (N, diag_size))``.
+    method's step kernel, which carries ``state`` (updated in place). Returns
+    ``(q_out (N, 4), d_out (N, diag_size))``; with ``diagnostics=False`` ``d_out`` is None
+    and the loop runs in chunks of :data:`CHUNK` samples that share one diagnostics buffer
+    (the state carried from chunk to chunk: the same quaternions, 32 bytes a sample).
     """
     n = gyr.shape[0]
     q_out = np.empty((n, 4))
-    d_out = np.empty((n, diag_size))
     has_mag = mag is not None
-    run(state, coeffs, gyr, acc, mag if has_mag else NO_MAG, has_mag, dt_s, q_out, d_out)
-    return q_out, d_out
+    m = mag if has_mag else NO_MAG
+    if diagnostics:
+        d_out = np.empty((n, diag_size))
+        run(state, coeffs, gyr, acc, m, has_mag, dt_s, q_out, d_out)
+        return q_out, d_out
+    scratch = np.empty((min(n, CHUNK), diag_size))
+    for i in range(0, n, CHUNK):
+        k = min(CHUNK, n - i)
+        run(state, coeffs, gyr[i:i + k], acc[i:i + k], m[i:i + k] if has_mag else m, has_mag,
+            dt_s[i:i + k], q_out[i:i + k], scratch[:k])
+    return q_out, None
+
+
+def run_method(run, coeffs, state, diag_layout, gyr, acc, mag, dt_s, diagnostics=True):
+    """:func:`run_batch_kernel` with the diagnostics named by ``diag_layout`` (views of one
+    array; ``{}`` when ``diagnostics`` is False). ``state`` is carried (updated in place)."""
+    q_out, d_out = run_batch_kernel(run, state, coeffs, diag_layout.size, gyr, acc, mag, dt_s,
+                                    diagnostics)
+    return q_out, ({} if d_out is None else diag_layout.unpack(d_out, copy=False))
 
 
 _REGISTRY: dict[str, MethodSpec] = {}

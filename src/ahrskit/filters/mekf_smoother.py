@@ -42,26 +42,17 @@ import dataclasses
 
 import numpy as np
 
-from ahrskit.filters import _mekf_kernels as K
 from ahrskit.filters import mekf
-from ahrskit.filters._mekf_kernels import (
-    NP,
-    NS,
-    cholesky_inplace,
-    cholesky_solve_inplace,
-    forward,
-    smooth,
-)
 from ahrskit.filters.base import NO_MAG, MethodSpec, register
 from ahrskit.filters.mekf import DIAG_SIZE, MekfParams
+from ahrskit.filters.mekf.layout import NP, NS
+from ahrskit.filters.mekf.smoother_kernels import forward, smooth
 
 __all__ = [
     "DEFAULT",
     "PRESETS",
     "PRESETS_6D",
     "batch",
-    "cholesky_inplace",
-    "cholesky_solve_inplace",
     "forward",
     "smooth",
 ]
@@ -76,10 +67,6 @@ PRESETS = {"default": DEFAULT, "mekf": mekf.DEFAULT}
 #: The 6-D smoother shares ``mekf-6d``'s preset (inclination 0.545°, vqf offline 6-D 0.549°).
 PRESETS_6D = mekf.PRESETS_6D
 
-# The kernels (forward, smooth, the factorisations) are in ``_mekf_kernels`` with the filter's step:
-# numba's disk cache only notices edits to a cached function's own file, so everything a
-# cached kernel calls lives in that one file and all of it is cached safely.
-_KERNELS = K
 
 
 def batch(gyr, acc, mag, dt, params: MekfParams):
@@ -101,10 +88,10 @@ def batch(gyr, acc, mag, dt, params: MekfParams):
 SUMMARY = "mekf forward + Rauch–Tung–Striebel backward pass (offline)"
 register(MethodSpec(
     name="mekf-smoother", summary=SUMMARY, params_type=MekfParams, presets=PRESETS,
-    batch=batch, stream=None, uses_mag=True, offline=True, diagnostics=mekf.DIAGNOSTICS,
+    batch=batch, stream=None, uses_mag=True, offline=True, diagnostics=mekf.DIAGNOSTICS.names(),
 ))
 register(MethodSpec(
     name="mekf-smoother-6d", summary=SUMMARY + "; no magnetometer (heading drifts)",
     params_type=MekfParams, presets=PRESETS_6D, batch=batch, stream=None, uses_mag=False,
-    offline=True, diagnostics=mekf.DIAGNOSTICS,
+    offline=True, diagnostics=mekf.DIAGNOSTICS.names(),
 ))

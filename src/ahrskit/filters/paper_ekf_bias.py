@@ -35,19 +35,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ahrskit._jit import njit
-from ahrskit.filters.base import MethodSpec, register, run_batch_kernel
-from ahrskit.filters.paper_ekf import (
-    HALF_PI,
-    jacobian_cos_pitch,
-    rotate_euler,
-    tilt_heading,
-    wrap_pi,
-)
+from ahrskit.filters.base import MethodSpec, register, run_batch_kernel, run_method
+from ahrskit.filters.layout import Layout, Slot, State, state_vector
+from ahrskit.filters.paper_ekf.angles import jacobian_cos_pitch, rotate_euler
+from ahrskit.filters.paper_ekf.heading import tilt_heading
+from ahrskit.filters.small_angles import HALF_PI, wrap_pi
 from ahrskit.quaternion import qfrom_euler_into
 from ahrskit.validation import check_positive
 
@@ -105,13 +103,27 @@ BROAD = PaperEkfBiasParams(gyr_noise_rad_s_sqrt_hz=0.0090340, acc_angle_noise_ra
                            mag_angle_noise_rad_sqrt_hz=0.05)
 PRESETS = {"default": DEFAULT, "broad": BROAD}
 
-# State: roll, pitch, yaw, bx, by, bz, P1 (4×4 row-major, 16), P2 (2×2 row-major, 4), init.
-_ROLL, _PITCH, _YAW, _BX, _BY, _BZ = range(6)
-_P1 = 6
-_P2 = _P1 + 16
-_INIT = _P2 + 4
-STATE_SIZE = _INIT + 1
-DIAG_SIZE = 9
+STATE = Layout(
+    Slot("roll", 1, "rad", "φ, EKF1"),
+    Slot("pitch", 1, "rad", "θ, EKF1"),
+    Slot("yaw", 1, "rad", "ψ, EKF2"),
+    Slot("gyr_bias", 3, "rad/s", "gyro bias (b_x, b_y: EKF1; b_z: EKF2)"),
+    Slot("p1", 16, "rad², rad²/s, rad²/s²", "P of EKF1 (φ, θ, b_x, b_y)", shape=(4, 4)),
+    Slot("p2", 4, "rad², rad²/s, rad²/s²", "P of EKF2 (ψ, b_z)", shape=(2, 2)),
+    Slot("started", 1, "bool", "set by the first sample"),
+)
+_ROLL, _PITCH, _YAW = STATE["roll"], STATE["pitch"], STATE["yaw"]
+_BX, _BY, _BZ = STATE["gyr_bias"], STATE["gyr_bias"] + 1, STATE["gyr_bias"] + 2
+_P1, _P2, _INIT = STATE["p1"], STATE["p2"], STATE["started"]
+STATE_SIZE = STATE.size
+DIAGNOSTICS = Layout(
+    Slot("gyr_bias", 3, "rad/s", "estimated gyro bias, sensor frame"),
+    Slot("sigma_att", 3, "rad", "1-σ of roll, pitch, yaw from P"),
+    Slot("acc_roll", 1, "rad", "roll of the accelerometer, eq. 4"),
+    Slot("acc_pitch", 1, "rad", "pitch of the accelerometer, eq. 5"),
+    Slot("mag_yaw", 1, "rad", "tilt-compensated magnetic heading, eq. 6–8 (NaN without mag)"),
+)
+DIAG_SIZE = DIAGNOSTICS.size
 
 
 def coefficients(p: PaperEkfBiasParams) -> NDArray[np.float64]:
@@ -297,21 +309,28 @@ def step_arrays(s, c, g, a, m, has_mag, dt, q_out, d_out, work):
 
 
 
-def batch(gyr, acc, mag, dt, params: PaperEkfBiasParams):
-    """Run ``paper-ekf-bias`` over a recording."""
-    q_out, d_out = run_batch_kernel(run, initial_state(), coefficients(params), DIAG_SIZE,
-                                    gyr, acc, mag, dt)
-    return q_out, {"gyr_bias": d_out[:, 0:3], "sigma_att": d_out[:, 3:6],
-                   "acc_roll": d_out[:, 6], "acc_pitch": d_out[:, 7], "mag_yaw": d_out[:, 8]}
+def batch(gyr, acc, mag, dt, params: PaperEkfBiasParams, state=None,
+          diagnostics=True):
+    """Run ``paper-ekf-bias`` over a recording (inputs validated by the API).
+
+    ``state`` (STATE_SIZE,), if given, is the state to start from, and is updated in place
+    to the state after the last sample. ``diagnostics=False``: none returned (less memory).
+    """
+    s = initial_state() if state is None else state
+    return run_method(run, coefficients(params), s, DIAGNOSTICS, gyr, acc, mag, dt,
+                      diagnostics)
 
 
 class PaperEkfBiasStream:
-    """Streaming ``paper-ekf-bias`` (same :func:`step`)."""
+    """Streaming ``paper-ekf-bias`` (same :func:`step`; the Estimator checks finiteness)."""
+
+    STATE = STATE
+    checks_finite = False
 
     def __init__(self, params: PaperEkfBiasParams, dt_s: float) -> None:
         self._c = coefficients(params)
         self._s = initial_state()
-        self._q, self._d = np.empty(4), np.empty(DIAG_SIZE)
+        self._q, self._d = np.zeros(4), np.full(DIAG_SIZE, np.nan)
         self._w = np.empty((8, 4))
         self._zero = np.zeros(3)
 
@@ -322,25 +341,34 @@ class PaperEkfBiasStream:
                     self._q, self._d, self._w)
         return self._q.copy()
 
-    def get_state(self):
-        """Copy of the state."""
-        return self._s.copy()
+    def update_block(self, gyr, acc, mag, dt_s):
+        """Samples (N, 3) -> quaternions (N, 4), state carried (the batch kernel)."""
+        q_out, d_out = run_batch_kernel(run, self._s, self._c, DIAG_SIZE, gyr, acc, mag, dt_s)
+        self._q[:], self._d[:] = q_out[-1], d_out[-1]
+        return q_out
 
-    def set_state(self, state):
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        """The last sample's diagnostics, named."""
+        return DIAGNOSTICS.unpack(self._d)
+
+    def get_state(self) -> State:
+        """The state as a named mapping that is also its vector."""
+        return State(STATE, self._s)
+
+    def set_state(self, state: Any) -> None:
         """Restore a state from :meth:`get_state`."""
-        if state.shape != (STATE_SIZE,):
-            raise ValueError(f"state must have shape ({STATE_SIZE},); got {state.shape}")
-        self._s[:] = state
+        self._s[:] = state_vector(STATE, state)
 
 
-_DIAG = ("gyr_bias", "sigma_att", "acc_roll", "acc_pitch", "mag_yaw")
+_DIAG = DIAGNOSTICS.names()
 register(MethodSpec(
     name="paper-ekf-bias", summary="paper-ekf with gyro-bias states, densities in SI units",
     params_type=PaperEkfBiasParams, presets=PRESETS, batch=batch, stream=PaperEkfBiasStream,
-    uses_mag=True, diagnostics=_DIAG,
+    uses_mag=True, diagnostics_optional=True, diagnostics=_DIAG,
 ))
 register(MethodSpec(
     name="paper-ekf-bias-6d", summary="paper-ekf-bias without magnetometer (yaw drifts)",
     params_type=PaperEkfBiasParams, presets=PRESETS, batch=batch, stream=PaperEkfBiasStream,
-    uses_mag=False, diagnostics=_DIAG,
+    uses_mag=False, diagnostics_optional=True, diagnostics=_DIAG,
 ))

@@ -19,19 +19,28 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-__all__ = ["PEER_PACKAGES", "import_peer", "is_installed"]
+__all__ = ["PEER_PACKAGES", "import_peer", "is_installed", "peer_methods"]
 
-#: Peer module -> (PyPI package, import name, methods it registers).
+#: Peer module -> (PyPI package, import name). The methods each registers are listed once,
+#: in :data:`ahrskit.filters.METHOD_MODULES`.
 PEER_PACKAGES = {
-    "ahrskit.peers.vqf_peer": ("vqf", "vqf", ("vqf", "vqf-6d", "vqf-offline", "vqf-offline-6d")),
-    "ahrskit.peers.imufusion_peer": ("imufusion", "imufusion", ("imufusion",)),
-    "ahrskit.peers.ahrs_peer": ("ahrs", "ahrs", ("ahrs-ekf", "ahrs-madgwick", "ahrs-mahony")),
+    "ahrskit.peers.vqf_peer": ("vqf", "vqf"),
+    "ahrskit.peers.imufusion_peer": ("imufusion", "imufusion"),
+    "ahrskit.peers.ahrs_peer": ("ahrs", "ahrs"),
 }
+
+
+def peer_methods(peer_module: str) -> tuple[str, ...]:
+    """The method names ``peer_module`` registers (from the one registry of names)."""
+    from ahrskit.filters import METHOD_MODULES
+
+    return tuple(name for name, module in METHOD_MODULES.items() if module == peer_module)
 
 
 def import_peer(peer_module: str) -> ModuleType:
     """Import the third-party package behind ``peer_module``, or raise ``ValueError``."""
-    package, import_name, methods = PEER_PACKAGES[peer_module]
+    package, import_name = PEER_PACKAGES[peer_module]
+    methods = peer_methods(peer_module)
     try:
         return importlib.import_module(import_name)
     except ImportError:

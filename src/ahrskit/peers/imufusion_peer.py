@@ -73,6 +73,9 @@ def _settings(params: FusionParams, dt_s: float):
 class FusionStream:
     """Fusion, one sample per :meth:`update` (its period may change per sample)."""
 
+    #: Fusion exposes its quaternion only: an Estimator of it cannot be copied or pickled.
+    restorable = False
+
     def __init__(self, params: FusionParams, dt_s: float) -> None:
         self._ahrs = imufusion.Ahrs()
         self._ahrs.set_settings(_settings(params, dt_s))

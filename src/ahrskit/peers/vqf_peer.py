@@ -7,7 +7,7 @@ no conversion is needed. vqf runs at one fixed sample period: the median period 
 recording (``dt_s[0]`` from :func:`ahrskit.validation.sample_periods`).
 
 Diagnostics: ``gyr_bias`` (N, 3) rad/s, ``gyr_bias_sigma`` (N,) rad/s, ``rest`` (N,) bool,
-and for 9-D ``mag_dist`` (N,) bool and ``delta`` (N,) rad (heading offset 9-D vs 6-D).
+and for 9-D ``mag_disturbed`` (N,) bool and ``delta`` (N,) rad (heading offset 9-D vs 6-D).
 """
 
 from __future__ import annotations
@@ -138,7 +138,7 @@ def _diagnostics(out: dict[str, NDArray[Any]], nine_d: bool) -> dict[str, NDArra
         "rest": np.asarray(out["restDetected"], dtype=bool),
     }
     if nine_d:
-        diag["mag_dist"] = np.asarray(out["magDistDetected"], dtype=bool)
+        diag["mag_disturbed"] = np.asarray(out["magDistDetected"], dtype=bool)
         diag["delta"] = np.asarray(out["delta"], dtype=np.float64)
     return diag
 
@@ -168,6 +168,9 @@ def _batch_offline(gyr, acc, mag, dt_s, params: VqfParams):
 class VqfStream:
     """Online vqf, one sample per :meth:`update` (vqf's period is fixed: ``dt_s`` of the
     constructor; the per-update ``dt_s`` is ignored)."""
+
+    #: vqf's object does not pickle: an Estimator is copied through get_state/set_state.
+    copy_by_state = True
 
     def __init__(self, params: VqfParams, dt_s: float) -> None:
         self._vqf = vqf.VQF(float(dt_s), **vqf_kwargs(params))
@@ -212,7 +215,7 @@ class VqfStream:
 
 _PRESETS = {"default": VqfParams()}
 _COMMON = {"params_type": VqfParams, "presets": _PRESETS}
-_DIAG9 = ("gyr_bias", "gyr_bias_sigma", "rest", "mag_dist", "delta")
+_DIAG9 = ("gyr_bias", "gyr_bias_sigma", "rest", "mag_disturbed", "delta")
 _DIAG6 = ("gyr_bias", "gyr_bias_sigma", "rest")
 
 register(
