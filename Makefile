@@ -4,7 +4,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test test-nojit bench lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,14 @@ demo: $(VENV)/.installed
 test: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+	$(MAKE) test-nojit
+
+# The non-kernel half of the suite with every kernel run as plain Python (the kernels'
+# own tests compare JIT and JIT-off explicitly; running them all as Python would take long).
+NOJIT_TESTS := tests/test_jit.py tests/test_quaternion.py tests/test_validation.py \
+	tests/test_sensors.py tests/test_metrics.py tests/test_io.py tests/test_calibration_imu.py
+test-nojit: $(VENV)/.installed-dev
+	AHRSKIT_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider $(NOJIT_TESTS)
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
@@ -33,3 +41,5 @@ bench: $(VENV)/.installed-dev
 
 clean:
 	rm -rf $(VENV) report build *.egg-info src/*.egg-info
+	find . -path ./$(VENV) -prune -o \( -name '*.nbi' -o -name '*.nbc' -o -name kernel-sources.sha256 \) -type f -print0 | xargs -0 rm -f
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -print0 | xargs -0 rm -rf

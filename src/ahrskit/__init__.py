@@ -9,6 +9,7 @@ from ahrskit.api import Estimate, Estimator, estimate
 from ahrskit.filters import method_names
 from ahrskit.parallel import estimate_many
 
+#: The version, in this one place (pyproject.toml reads it: ``[tool.setuptools.dynamic]``).
 __version__ = "0.1.0"
 
 __all__ = ["Estimate", "Estimator", "__version__", "estimate", "estimate_many", "method_names"]
