@@ -451,8 +451,10 @@ gyr = np.zeros((n, 3)); acc = np.tile([0.0, 0.0, 9.80665], (n, 1))
 mag = np.tile([0.0, 20.0, -40.0], (n, 1))
 ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, method=METHOD)
 t2 = time.perf_counter()
-est = ahrskit.Estimator(METHOD, rate_hz=100.0)
-est.update(gyr[0], acc[0], mag[0])
+offline = ahrskit.filters.get_method(METHOD).stream is None
+if not offline:
+    est = ahrskit.Estimator(METHOD, rate_hz=100.0)
+    est.update(gyr[0], acc[0], mag[0])
 t3 = time.perf_counter()
 def peak_rss_mb():
     # VmHWM of this process image (ru_maxrss would carry the parent's peak across exec)
@@ -461,19 +463,23 @@ def peak_rss_mb():
             if line.startswith("VmHWM:"):
                 return int(line.split()[1]) / 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"import_s": t1 - t0, "first_estimate_s": t2 - t1, "first_update_s": t3 - t2,
-                  "max_rss_mb": peak_rss_mb()}))
+print(json.dumps({"import_s": t1 - t0, "first_estimate_s": t2 - t1,
+                  "first_update_s": None if offline else t3 - t2, "max_rss_mb": peak_rss_mb()}))
 """
 
 
-def bench_startup(cfg: Config, methods=("paper-ekf",)) -> list[dict[str, Any]]:
-    """Import + first call in fresh processes: compile (empty cache), then load the cache."""
+STARTUP_METHODS = ("paper-ekf", "mekf", "mekf-smoother", "vqf")
+
+
+def bench_startup(cfg: Config, methods=STARTUP_METHODS) -> list[dict[str, Any]]:
+    """Import + first call in fresh processes, per method: compile (an empty numba cache of
+    its own), then load that cache (second process)."""
     rows = []
-    with tempfile.TemporaryDirectory(prefix="ahrskit-numba-cache-") as cache:
-        env = dict(os.environ)
-        if cfg.fresh_cache_startup:
-            env["NUMBA_CACHE_DIR"] = cache
-        for method in methods:
+    for method in methods:
+        with tempfile.TemporaryDirectory(prefix="ahrskit-numba-cache-") as cache:
+            env = dict(os.environ)
+            if cfg.fresh_cache_startup:
+                env["NUMBA_CACHE_DIR"] = cache
             for run in ("first", "second"):
                 code = _STARTUP_CODE.replace("METHOD", repr(method))
                 t0 = time.perf_counter()
@@ -487,6 +493,44 @@ def bench_startup(cfg: Config, methods=("paper-ekf",)) -> list[dict[str, Any]]:
                 else:
                     row["error"] = proc.stderr.strip().splitlines()[-1:]
                 rows.append(row)
+    return rows
+
+
+_MEMORY_CODE = r"""
+import json, tracemalloc
+import numpy as np
+import ahrskit
+n = N
+rng = np.random.default_rng(0)
+gyr = rng.normal(0.0, 0.3, (n, 3))
+acc = np.array([0.2, -0.1, 9.7]) + rng.normal(0.0, 0.1, (n, 3))
+mag = np.array([18.0, 5.0, -40.0]) + rng.normal(0.0, 0.5, (n, 3))
+ahrskit.estimate(gyr[:300], acc[:300], mag[:300], rate_hz=100.0, method=METHOD)  # compiled
+tracemalloc.start()
+est = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, method=METHOD, diagnostics=DIAG)
+peak = tracemalloc.get_traced_memory()[1]
+print(json.dumps({"bytes_per_sample": peak / n}))
+"""
+
+
+def bench_memory(cfg: Config, methods=STARTUP_METHODS) -> list[dict[str, Any]]:
+    """Peak memory of ``estimate`` per sample beyond its (N, 3) float64 inputs (72 bytes a
+    sample), with and without diagnostics; tracemalloc in a fresh process (numpy registers
+    its buffers with it; vqf's C++ allocations are not seen)."""
+    n = 20_000 if cfg.n_max is not None and cfg.n_max < 200_000 else 200_000
+    rows = []
+    for method in methods:
+        for diag in (True, False):
+            code = (_MEMORY_CODE.replace("METHOD", repr(method)).replace("DIAG", repr(diag))
+                    .replace("N", str(n), 1))
+            proc = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                  text=True, check=False)
+            row = {"method": method, "diagnostics": diag, "n": n}
+            if proc.returncode == 0:
+                row.update(json.loads(proc.stdout.strip().splitlines()[-1]))
+            else:
+                row["error"] = proc.stderr.strip().splitlines()[-1:]
+            rows.append(row)
     return rows
 
 
@@ -572,14 +616,14 @@ def markdown(results: dict[str, Any]) -> str:
              f"{results['data']['n']} samples.", "",
              "| method | estimate() | kernel only | peak numpy memory |",
              "| --- | ---: | ---: | ---: |"]
-    for r in results["batch"]:
+    for r in results.get("batch", []):
         if "api_samples_per_s" in r:
             lines.append(f"| {r['method']} | {fmt_rate(r['api_samples_per_s'])} | "
                          f"{fmt_rate(r['kernel_samples_per_s'])} | "
                          f"{r['peak_bytes_per_sample']:.0f} B/sample |")
         else:
             lines.append(f"| {r['method']} | {r.get('skipped') or r.get('error')} | | |")
-    for r in results["peers_direct"]:
+    for r in results.get("peers_direct", []):
         if "samples_per_s" in r:
             lines.append(f"| {r['peer']} | {fmt_rate(r['samples_per_s'])} | | |")
     lines += ["", "| batch contest, round-robin, whole trial | samples/s |", "| --- | ---: |"]
@@ -587,20 +631,31 @@ def markdown(results: dict[str, Any]) -> str:
               for r in results.get("batch_contest", [])]
     lines += ["", "| streaming, one sample per call | Estimator.update | stream.update |",
               "| --- | ---: | ---: |"]
-    for r in results["stream"]:
+    for r in results.get("stream", []):
         if "estimator_update_us" in r:
             raw = r.get("stream_update_us")
             lines.append(f"| {r['method']} | {r['estimator_update_us']:.2f} µs | "
                          f"{'' if raw is None else f'{raw:.2f} µs'} |")
     lines += ["", "| start-up (fresh process) | import | first estimate | first update | "
               "peak RSS |", "| --- | ---: | ---: | ---: | ---: |"]
-    for r in results["startup"]:
+    for r in results.get("startup", []):
         if "import_s" in r:
             what = "empty cache" if r["empty_cache_before"] else "cache filled"
+            upd = r["first_update_s"]
             lines.append(f"| {r['method']}, {r['run']} run ({what}) | {r['import_s']:.2f} s | "
-                         f"{r['first_estimate_s']:.2f} s | {r['first_update_s']:.3f} s | "
+                         f"{r['first_estimate_s']:.2f} s | "
+                         f"{'offline' if upd is None else f'{upd:.3f} s'} | "
                          f"{r['max_rss_mb']:.0f} MB |")
-    sc = results["scaling"]
+    if results.get("memory"):
+        lines += ["", "| peak memory of estimate (beyond the input) | with diagnostics | "
+                  "diagnostics=False |", "| --- | ---: | ---: |"]
+        by = {(r["method"], r["diagnostics"]): r.get("bytes_per_sample")
+              for r in results["memory"]}
+        for m in dict.fromkeys(r["method"] for r in results["memory"]):
+            cells = [f"{by[(m, d)]:.0f} B/sample" if by.get((m, d)) is not None else "–"
+                     for d in (True, False)]
+            lines.append(f"| {m} | {cells[0]} | {cells[1]} |")
+    sc = results.get("scaling", {"methods": {}, "ns": []})
     lines += ["", "| N | " + " | ".join(sc["methods"]) + " |",
               "| ---: | " + " | ".join("---:" for _ in sc["methods"]) + " |"]
     for i, n in enumerate(sc["ns"]):
@@ -613,14 +668,14 @@ def markdown(results: dict[str, Any]) -> str:
             if v.get("exponent_n_ge_1e4") is not None]
     lines += ["", "Fitted exponent of time against N (N ≥ 10⁴): " + (", ".join(exps) or "–")]
     if results.get("goals"):
-        lines += ["", "| issue 5 goal | measured | target | met |", "| --- | ---: | ---: | --- |"]
+        lines += ["", "| goal | measured | target | met |", "| --- | ---: | ---: | --- |"]
         lines += [f"| {g['goal']} | {g['measured']} | {g['target']} | "
                   f"{'yes' if g['met'] else 'NO'} |" for g in results["goals"]]
     return "\n".join(lines)
 
 
 def goals(results: dict[str, Any]) -> list[dict[str, Any]]:
-    """Issue 5's targets, each from rows of the same round-robin contest."""
+    """The speed targets (docs/speed.md), each from rows of the same round-robin contest."""
     batch = {r["method"]: r["samples_per_s"] for r in results["batch_contest"]}
     stream = {r["method"].split(" (")[0]: r["estimator_update_us"]
               for r in results["stream"] if r.get("round_robin")}
@@ -662,7 +717,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --quick: still measure the start-up with an empty cache")
     parser.add_argument("--no-plot", action="store_true", help="skip bench-results/scaling.png")
     parser.add_argument("--out", type=Path, default=OUT_DIR, help="folder of the plot")
+    parser.add_argument("--only", default=None,
+                        help="comma-separated sections: startup, memory, batch, peers_direct, "
+                             "batch_contest, stream, scaling (default: all)")
     args = parser.parse_args(argv)
+    only = None if args.only is None else set(args.only.split(","))
     cfg = make_config(args)
     t0 = time.perf_counter()
     results: dict[str, Any] = {"machine": machine_info(), "config": cfg.__dict__ | {
@@ -670,18 +729,22 @@ def main(argv: list[str] | None = None) -> int:
     data = load_data(args.data, cfg.n_max)
     results["data"] = {"source": data["source"], "n": data["n"], "rate_hz": data["rate_hz"]}
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json == "-" else print
-    log(f"[{time.perf_counter() - t0:6.1f} s] startup ...")
-    results["startup"] = bench_startup(cfg)
+    for key, fn in (("startup", bench_startup), ("memory", bench_memory)):
+        if only is None or key in only:
+            log(f"[{time.perf_counter() - t0:6.1f} s] {key} ...")
+            results[key] = fn(cfg)
     sections = [("batch", bench_batch), ("peers_direct", bench_peers_direct),
                 ("batch_contest", bench_batch_contest), ("stream", bench_stream),
                 ("scaling", bench_scaling)]
     for key, fn in sections:
-        log(f"[{time.perf_counter() - t0:6.1f} s] {key} ...")
-        results[key] = fn(data, cfg)
-    results["scaling"]["plot"] = None if args.no_plot else plot_scaling(
-        results["scaling"], args.out / "scaling.png")
+        if only is None or key in only:
+            log(f"[{time.perf_counter() - t0:6.1f} s] {key} ...")
+            results[key] = fn(data, cfg)
+    if "scaling" in results:
+        results["scaling"]["plot"] = None if args.no_plot else plot_scaling(
+            results["scaling"], args.out / "scaling.png")
     results["machine"]["load_avg_1_5_15_end"] = [round(x, 2) for x in os.getloadavg()]
-    results["goals"] = goals(results)
+    results["goals"] = goals(results) if only is None else []
     results["elapsed_s"] = time.perf_counter() - t0
     table = markdown(results)
     log(table)
