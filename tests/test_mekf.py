@@ -651,7 +651,9 @@ def test_state_covariance_is_full_and_symmetric(motion):
     est = ahrskit.Estimator("mekf", rate_hz=1.0 / dt)
     for k in range(500):
         est.update(gyr[k], acc[k], mag[k])
-    p = est.get_state()[mekf.S_P:mekf.S_P + 64].reshape(8, 8)
+    state = est.get_state()
+    p = state["cov"]
+    np.testing.assert_array_equal(p, np.asarray(state)[mekf.S_P:mekf.S_P + 64].reshape(8, 8))
     np.testing.assert_array_equal(p, p.T)
     assert np.all(np.linalg.eigvalsh(p) > 0.0)
 
