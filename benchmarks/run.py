@@ -104,7 +104,14 @@ def machine_info() -> dict[str, Any]:
 
 def load_data(path: Path, n_max: int | None) -> dict[str, Any]:
     """gyr, acc, mag (N, 3) SI, rate_hz and a description of the source."""
-    if path.is_file():
+    if path.is_file() and path.suffix == ".mat":
+        from ahrskit.io import load
+
+        rec = load(path)  # the arrays as a user gets them (scipy.io.loadmat's dtype objects)
+        data = {"gyr": rec.gyr, "acc": rec.acc, "mag": rec.mag}
+        rate = float(rec.rate_hz)
+        source = f"BROAD trial {path.name} via ahrskit.io.load (Laidig et al. 2021, CC BY 4.0)"
+    elif path.is_file():
         import h5py
 
         with h5py.File(path, "r") as f:
@@ -116,7 +123,7 @@ def load_data(path: Path, n_max: int | None) -> dict[str, Any]:
         data, rate = simulated_recording(np.random.default_rng(2017))
         source = "simulated MPU9250, ahrskit.sim.random_motion, 60 000 samples"
     if n_max is not None:
-        data = {k: v[:n_max].copy() for k, v in data.items()}
+        data = {k: v[:n_max] for k, v in data.items()}
     return {**data, "rate_hz": rate, "source": source, "n": int(data["gyr"].shape[0])}
 
 
@@ -676,9 +683,9 @@ def markdown(results: dict[str, Any]) -> str:
 
 def goals(results: dict[str, Any]) -> list[dict[str, Any]]:
     """The speed targets (docs/speed.md), each from rows of the same round-robin contest."""
-    batch = {r["method"]: r["samples_per_s"] for r in results["batch_contest"]}
+    batch = {r["method"]: r["samples_per_s"] for r in results.get("batch_contest", [])}
     stream = {r["method"].split(" (")[0]: r["estimator_update_us"]
-              for r in results["stream"] if r.get("round_robin")}
+              for r in results.get("stream", []) if r.get("round_robin")}
     rows = []
 
     def ratio(what, ours, theirs, target):
@@ -696,7 +703,7 @@ def goals(results: dict[str, Any]) -> list[dict[str, Any]]:
             rows.append({"goal": f"{name} streaming µs / fastest peer", "measured":
                          f"{stream[name]:.2f} / {min(peers):.2f} µs", "target": "below",
                          "met": stream[name] < min(peers)})
-    for name, res in results["scaling"]["methods"].items():
+    for name, res in results.get("scaling", {"methods": {}})["methods"].items():
         e = res.get("exponent_n_ge_1e4")
         if e is not None:
             rows.append({"goal": f"{name} time ∝ N^e", "measured": f"e = {e:.3f}",
@@ -710,7 +717,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", metavar="FILE", help="write the results as JSON ('-': stdout)")
     parser.add_argument("--markdown", metavar="FILE", help="write the README tables to FILE")
     parser.add_argument("--data", type=Path, default=BROAD_TRIAL,
-                        help="BROAD .hdf5 trial (default: trial 07; simulated when absent)")
+                        help="BROAD .hdf5 trial, or a .mat one read by ahrskit.io.load "
+                             "(default: trial 07; simulated when absent)")
     parser.add_argument("--max-n", type=int, default=None,
                         help="cap on the recording length and on the scaling N")
     parser.add_argument("--fresh-cache", action="store_true",
@@ -744,7 +752,7 @@ def main(argv: list[str] | None = None) -> int:
         results["scaling"]["plot"] = None if args.no_plot else plot_scaling(
             results["scaling"], args.out / "scaling.png")
     results["machine"]["load_avg_1_5_15_end"] = [round(x, 2) for x in os.getloadavg()]
-    results["goals"] = goals(results) if only is None else []
+    results["goals"] = goals(results)
     results["elapsed_s"] = time.perf_counter() - t0
     table = markdown(results)
     log(table)
