@@ -9,7 +9,8 @@ vqf side by side (best of 7)::
 
 Prints, per round and side, the batch speed of paper-ekf, mekf and mekf-smoother as a
 multiple of vqf's (``VQF.updateBatch``, ``offlineVQF``) and ``Estimator.update`` in µs
-beside vqf's own ``update`` + ``getQuat9D``.
+beside vqf's own ``update`` + ``getQuat9D``, also with the sample rows of a ``.mat``
+trial read by ``ahrskit.io.load`` (arrays with scipy's float64 dtype objects).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TRIAL = ROOT.parent / "shared" / "data" / "broad" / "07_undisturbed_fast_rotation_B.hdf5"
+MAT_TRIAL = ROOT.parent / "shared" / "data" / "broad" / "26_disturbed_phone_vibration_A.mat"
 
 _CODE = r"""
 import json, sys, time
@@ -42,6 +44,15 @@ def stream(update):
         update(*s)
 for name in ("paper-ekf", "mekf"):
     loops[name + " stream"] = (lambda u=ahrskit.Estimator(name, rate_hz=hz).update: stream(u))
+from ahrskit.io import load
+rec = load(sys.argv[2])  # a .mat trial: scipy.io.loadmat's dtype objects
+mat_rows = [(rec.gyr[i], rec.acc[i], rec.mag[i]) for i in range(2000)]
+def stream_mat(update):
+    for s in mat_rows:
+        update(*s)
+for name in ("paper-ekf", "mekf"):
+    loops[name + " stream .mat"] = (
+        lambda u=ahrskit.Estimator(name, rate_hz=rec.rate_hz).update: stream_mat(u))
 vq = VQF(1.0 / hz)
 def vqf_stream():
     for s in rows:
@@ -60,35 +71,40 @@ print(json.dumps(best))
 """
 
 
-def measure(src: str | None, trial: Path) -> dict[str, float]:
+def measure(src: str | None, trial: Path, mat: Path) -> dict[str, float]:
     """Best times (s) of one fresh process; ``src`` first on PYTHONPATH (None: this tree)."""
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
     if src:
         env["PYTHONPATH"] = src
-    out = subprocess.run([sys.executable, "-c", _CODE, str(trial)], env=env, check=True,
+    out = subprocess.run([sys.executable, "-c", _CODE, str(trial), str(mat)], env=env,
+                         check=True,
                          capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
 def summary(t: dict[str, float]) -> str:
     """Ratios to vqf and per-sample stream times of one measurement."""
-    us = {k: t[k] / 2000 * 1e6 for k in ("paper-ekf stream", "mekf stream", "vqf stream")}
+    us = {k: t[k] / 2000 * 1e6 for k in ("paper-ekf stream", "mekf stream", "vqf stream",
+                                          "paper-ekf stream .mat", "mekf stream .mat")}
     return (f"paper-ekf {t['vqf'] / t['paper-ekf']:.2f}x vqf, mekf {t['vqf'] / t['mekf']:.2f}x"
             f" vqf, smoother {t['vqf-offline'] / t['mekf-smoother']:.2f}x offlineVQF; "
             f"update µs: paper-ekf {us['paper-ekf stream']:.2f}, mekf {us['mekf stream']:.2f},"
-            f" vqf {us['vqf stream']:.2f}")
+            f" vqf {us['vqf stream']:.2f}; with .mat rows: paper-ekf "
+            f"{us['paper-ekf stream .mat']:.2f}, mekf {us['mekf stream .mat']:.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("other", help="src folder of the other ahrskit tree")
     parser.add_argument("--trial", type=Path, default=TRIAL, help="BROAD .hdf5 trial")
+    parser.add_argument("--mat", type=Path, default=MAT_TRIAL, help="BROAD .mat trial")
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args(argv)
     for r in range(args.rounds):
         for side, src in (("other", args.other), ("this", None)):
-            print(f"round {r + 1} {side:5s}: {summary(measure(src, args.trial))}", flush=True)
+            print(f"round {r + 1} {side:5s}: {summary(measure(src, args.trial, args.mat))}",
+                  flush=True)
     return 0
 
 

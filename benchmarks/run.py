@@ -60,13 +60,16 @@ class Config:
     scaling_ns: tuple[int, ...]
     fresh_cache_startup: bool
     n_max: int | None
+    #: methods of the start-up and memory tables
+    startup_methods: tuple[str, ...] = ("paper-ekf", "mekf", "mekf-smoother", "vqf")
 
 
 def make_config(args: argparse.Namespace) -> Config:
     if args.quick:
         ns = tuple(n for n in (1_000, 10_000, 100_000) if n <= (args.max_n or 100_000))
         return Config(repeats=2, stream_calls=1_000, budget_s=0.05, scaling_ns=ns,
-                      fresh_cache_startup=args.fresh_cache, n_max=args.max_n)
+                      fresh_cache_startup=args.fresh_cache, n_max=args.max_n,
+                      startup_methods=("paper-ekf",))
     ns = tuple(n for n in (1_000, 10_000, 100_000, 1_000_000, 10_000_000)
                if n <= (args.max_n or 10_000_000))
     return Config(repeats=5, stream_calls=20_000, budget_s=0.4, scaling_ns=ns,
@@ -475,14 +478,11 @@ print(json.dumps({"import_s": t1 - t0, "first_estimate_s": t2 - t1,
 """
 
 
-STARTUP_METHODS = ("paper-ekf", "mekf", "mekf-smoother", "vqf")
-
-
-def bench_startup(cfg: Config, methods=STARTUP_METHODS) -> list[dict[str, Any]]:
+def bench_startup(cfg: Config) -> list[dict[str, Any]]:
     """Import + first call in fresh processes, per method: compile (an empty numba cache of
     its own), then load that cache (second process)."""
     rows = []
-    for method in methods:
+    for method in cfg.startup_methods:
         with tempfile.TemporaryDirectory(prefix="ahrskit-numba-cache-") as cache:
             env = dict(os.environ)
             if cfg.fresh_cache_startup:
@@ -490,24 +490,27 @@ def bench_startup(cfg: Config, methods=STARTUP_METHODS) -> list[dict[str, Any]]:
             for run in ("first", "second"):
                 code = _STARTUP_CODE.replace("METHOD", repr(method))
                 t0 = time.perf_counter()
-                proc = subprocess.run([sys.executable, "-c", code], capture_output=True,
-                                      text=True, env=env, check=False)
-                total = time.perf_counter() - t0
-                row = {"method": method, "run": run, "empty_cache_before": (
-                    cfg.fresh_cache_startup and run == "first"), "process_s": total}
-                if proc.returncode == 0:
-                    row.update(json.loads(proc.stdout.strip().splitlines()[-1]))
-                else:
-                    row["error"] = proc.stderr.strip().splitlines()[-1:]
-                rows.append(row)
+                result = json_of_process(code, env)
+                rows.append({"method": method, "run": run, "empty_cache_before": (
+                    cfg.fresh_cache_startup and run == "first"),
+                    "process_s": time.perf_counter() - t0, **result})
     return rows
+
+
+def json_of_process(code: str, env: dict[str, str] | None = None) -> dict[str, Any]:
+    """The JSON object a fresh ``python -c code`` prints last, or ``{"error": …}``."""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, check=False)
+    if proc.returncode == 0:
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+    return {"error": proc.stderr.strip().splitlines()[-1:]}
 
 
 _MEMORY_CODE = r"""
 import json, tracemalloc
 import numpy as np
 import ahrskit
-n = N
+n = N_SAMPLES
 rng = np.random.default_rng(0)
 gyr = rng.normal(0.0, 0.3, (n, 3))
 acc = np.array([0.2, -0.1, 9.7]) + rng.normal(0.0, 0.1, (n, 3))
@@ -520,24 +523,18 @@ print(json.dumps({"bytes_per_sample": peak / n}))
 """
 
 
-def bench_memory(cfg: Config, methods=STARTUP_METHODS) -> list[dict[str, Any]]:
+def bench_memory(cfg: Config) -> list[dict[str, Any]]:
     """Peak memory of ``estimate`` per sample beyond its (N, 3) float64 inputs (72 bytes a
     sample), with and without diagnostics; tracemalloc in a fresh process (numpy registers
     its buffers with it; vqf's C++ allocations are not seen)."""
     n = 20_000 if cfg.n_max is not None and cfg.n_max < 200_000 else 200_000
     rows = []
-    for method in methods:
+    for method in cfg.startup_methods:
         for diag in (True, False):
             code = (_MEMORY_CODE.replace("METHOD", repr(method)).replace("DIAG", repr(diag))
-                    .replace("N", str(n), 1))
-            proc = subprocess.run([sys.executable, "-c", code], capture_output=True,
-                                  text=True, check=False)
-            row = {"method": method, "diagnostics": diag, "n": n}
-            if proc.returncode == 0:
-                row.update(json.loads(proc.stdout.strip().splitlines()[-1]))
-            else:
-                row["error"] = proc.stderr.strip().splitlines()[-1:]
-            rows.append(row)
+                    .replace("N_SAMPLES", str(n)))
+            rows.append({"method": method, "diagnostics": diag, "n": n,
+                         **json_of_process(code)})
     return rows
 
 
