@@ -735,7 +735,7 @@ def main(argv: list[str] | None = None) -> int:
     results["data"] = {"source": data["source"], "n": data["n"], "rate_hz": data["rate_hz"]}
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json == "-" else print
     for key, fn in (("startup", bench_startup), ("memory", bench_memory)):
-        if only is None or key in only:
+        if (only is None and not (args.quick and key == "memory")) or (only and key in only):
             log(f"[{time.perf_counter() - t0:6.1f} s] {key} ...")
             results[key] = fn(cfg)
     sections = [("batch", bench_batch), ("peers_direct", bench_peers_direct),
