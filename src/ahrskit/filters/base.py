@@ -15,6 +15,7 @@ cannot diverge. A method registers a :class:`MethodSpec`; :func:`ahrskit.estimat
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -149,9 +150,10 @@ class CompiledStream:
     :class:`~ahrskit.filters.layout.Layout`), ``B_D`` and ``B_Q`` (offsets of the
     diagnostics and the quaternion in the buffer) and ``run`` (the method's batch kernel,
     ``run(state, coeffs, gyr, acc, mag, has_mag, dt, q_out, d_out)``), and in ``__init__``
-    ``_buf`` (the buffer), ``_coeffs`` (the coefficient vector) and ``_step9``, ``_step6``
-    (:func:`compiled_entry` of kernels with the calling convention of
-    :func:`fast_stream_update`). The state is ``_buf[:STATE.size]``.
+    ``_buf`` (the buffer) and ``_coeffs`` (the coefficient vector); ``ENTRY_9D`` and
+    ``ENTRY_6D`` are (kernel, signature) of the one-sample kernels with the calling
+    convention of :func:`fast_stream_update`, compiled by :func:`compiled_entry` when first
+    used (a 9-D stream never compiles the 6-D one). The state is ``_buf[:STATE.size]``.
     """
 
     STATE: Layout
@@ -161,10 +163,18 @@ class CompiledStream:
     run: Callable[..., None]
     #: The entry points reject non-finite samples themselves.
     checks_finite = True
+    ENTRY_9D: tuple[Any, str]
+    ENTRY_6D: tuple[Any, str]
     _buf: NDArray[np.float64]
     _coeffs: NDArray[np.float64]
-    _step9: Callable[..., int]
-    _step6: Callable[..., int]
+
+    @functools.cached_property
+    def _step9(self) -> Callable[..., int]:
+        return compiled_entry(*self.ENTRY_9D)
+
+    @functools.cached_property
+    def _step6(self) -> Callable[..., int]:
+        return compiled_entry(*self.ENTRY_6D)
 
     def update(self, gyr, acc, mag, dt_s):
         """One sample (rad/s, m/s², µT or None, s) -> quaternion (4,), a new array.
@@ -224,17 +234,14 @@ class CompiledStream:
 
     def __setstate__(self, saved: dict[str, Any]) -> None:
         self._buf, self._coeffs = saved["buf"], saved["coeffs"]
-        self._bind_entries()
-
-    def _bind_entries(self) -> None:
-        raise NotImplementedError
 
     def bind_update(self, dt_default_s: float, uses_mag: bool, fallback):
         """The one-call ``update(gyr, acc, mag=None, dt=None)`` of :class:`ahrskit.Estimator`.
 
         See :func:`fast_stream_update`.
         """
-        return fast_stream_update(self._step9, self._step6, self._buf, dt_default_s,
+        return fast_stream_update(self._step9 if uses_mag else None,
+                                  None if uses_mag else self._step6, self._buf, dt_default_s,
                                   uses_mag, fallback)
 
 

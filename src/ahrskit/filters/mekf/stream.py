@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ahrskit.filters.base import CompiledStream, compiled_entry
+from ahrskit.filters.base import CompiledStream
 from ahrskit.filters.mekf import layout
 from ahrskit.filters.mekf.covariance import mirror_covariance
 from ahrskit.filters.mekf.layout import S_P, STATE_SIZE
@@ -30,15 +30,11 @@ class MekfStream(CompiledStream):
 
     STATE, DIAGNOSTICS, B_D, B_Q = layout.STATE, layout.DIAGNOSTICS, layout.B_D, layout.B_Q
     run = staticmethod(run)
+    ENTRY_9D, ENTRY_6D = (stream_step, STREAM_SIG_9D), (stream_step_6d, STREAM_SIG_6D)
 
     def __init__(self, params: MekfParams, dt_s: float) -> None:
         self._coeffs = coefficients(params)
         self._buf = work_buffer(params)
-        self._bind_entries()
-
-    def _bind_entries(self) -> None:
-        self._step9 = compiled_entry(stream_step, STREAM_SIG_9D)
-        self._step6 = compiled_entry(stream_step_6d, STREAM_SIG_6D)
 
     def state_array(self) -> NDArray[np.float64]:
         """A copy of the state vector, full covariance."""

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ahrskit._jit import buffer_at, njit, pool_append, stream_entry
-from ahrskit.filters.base import CompiledStream, compiled_entry
+from ahrskit.filters.base import CompiledStream
 from ahrskit.filters.paper_ekf import layout
 from ahrskit.filters.paper_ekf.angles import rotation_matrix_step
 from ahrskit.filters.paper_ekf.batch import run
@@ -133,16 +133,12 @@ class PaperEkfStream(CompiledStream):
 
     STATE, DIAGNOSTICS, B_D, B_Q = layout.STATE, layout.DIAGNOSTICS, layout.B_D, layout.B_Q
     run = staticmethod(run)
+    ENTRY_9D, ENTRY_6D = (stream_step, _STREAM_SIG), (stream_step_6d, _STREAM_SIG_6D)
 
     def __init__(self, params: PaperEkfParams, dt_s: float) -> None:
         self._coeffs = coefficients(params)
         self._buf = np.zeros(BUFFER_SIZE)
         self._buf[B_C:B_D] = self._coeffs
-        self._bind_entries()
-
-    def _bind_entries(self) -> None:
-        self._step9 = compiled_entry(stream_step, _STREAM_SIG)
-        self._step6 = compiled_entry(stream_step_6d, _STREAM_SIG_6D)
 
     def _restore_state(self, vector: NDArray[np.float64]) -> None:
         s = self._buf[:STATE_SIZE]
