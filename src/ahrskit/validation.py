@@ -244,25 +244,19 @@ def compare_gyro_with_gravity(
     noise density :math:`\operatorname{std}(\Delta\omega)/\sqrt 2 \cdot \sqrt{\Delta t}`.
     """
     n = gyr.shape[0]
-    dt = np.broadcast_to(np.asarray(dt_s, dtype=np.float64), (n,))
-    median_dt = float(np.median(dt[:: _subsample_step(n)]))
+    dt = np.asarray(dt_s, dtype=np.float64).reshape(-1)
+    if dt.shape[0] not in (1, n):
+        raise ValueError(f"dt_s must be a scalar or have shape ({n},); got {np.shape(dt_s)}")
+    median_dt = float(np.median(dt[:: _subsample_step(dt.shape[0])]))
     block = int(np.clip(round(0.5 * MOTION_WINDOW_S / median_dt), *MOTION_BLOCK_SAMPLES))
     if n < 2 * block:
         return GravityComparison(math.nan, 0, math.nan, 0)
-    rows = _window_rows(n, block)
-    a, w = acc[rows], gyr[rows]
-    norms = np.linalg.norm(a, axis=2)
-    g = float(np.median(norms))
-    u1, u2 = _unit(a[:, :block].mean(axis=1)), _unit(a[:, block:].mean(axis=1))
-    tilt = np.arccos(np.clip(np.einsum("ij,ij->i", u1, u2), -1.0, 1.0))
-    mid = slice(block // 2, block // 2 + block)
-    phi = np.einsum("wki,wk->wi", w[:, mid], dt[rows[:, mid]])
-    turn = np.linalg.norm(np.cross(phi, u1), axis=1)
-    turning = np.all(np.abs(norms - g) < MOTION_SLOW_ACC_FRACTION * g, axis=1)
-    turning &= tilt >= MOTION_MIN_TILT_RAD
-    still = np.all(a.std(axis=1) < MOTION_STILL_ACC_STD_M_S2, axis=1)
-    still &= tilt < MOTION_MIN_TILT_RAD
-    noise = np.median(np.diff(w, axis=1).std(axis=1), axis=1) / math.sqrt(2.0)
+    starts = _window_rows(n, block)
+    stats = np.empty((starts.shape[0], 5))
+    _window_stats(gyr, acc, dt, starts, block, _median_norm(acc), stats)
+    tilt, turn, slow, acc_std, noise = stats.T
+    turning = (slow > 0) & (tilt >= MOTION_MIN_TILT_RAD)
+    still = (acc_std < MOTION_STILL_ACC_STD_M_S2) & (tilt < MOTION_MIN_TILT_RAD)
     return GravityComparison(
         float(np.median(turn[turning] / tilt[turning])) if turning.any() else math.nan,
         int(turning.sum()),
@@ -271,18 +265,79 @@ def compare_gyro_with_gravity(
     )
 
 
+@njit(error_model="numpy")
+def _window_stats(gyr, acc, dt, starts, block, g, out):
+    """Per window (rows of ``out``): gravity's turn θ_a (rad), the gyro's turn θ_g (rad),
+    1.0 when every |acc| is within 10 % of ``g``, the largest acc axis std (m/s²), and the
+    median over axes of std(Δω)/√2 (rad/s)."""
+    one_dt = dt.shape[0] == 1
+    for w in range(starts.shape[0]):
+        s = starts[w]
+        u1 = np.zeros(3)
+        u2 = np.zeros(3)
+        s1 = np.zeros(3)
+        s2 = np.zeros(3)
+        slow = 1.0
+        for k in range(2 * block):
+            norm = 0.0
+            for i in range(3):
+                x = acc[s + k, i]
+                norm += x * x
+                s1[i] += x
+                s2[i] += x * x
+                if k < block:
+                    u1[i] += x
+                else:
+                    u2[i] += x
+            if abs(math.sqrt(norm) - g) >= MOTION_SLOW_ACC_FRACTION * g:
+                slow = 0.0
+        n1 = math.sqrt(u1[0] ** 2 + u1[1] ** 2 + u1[2] ** 2)
+        n2 = math.sqrt(u2[0] ** 2 + u2[1] ** 2 + u2[2] ** 2)
+        dot = (u1[0] * u2[0] + u1[1] * u2[1] + u1[2] * u2[2]) / (n1 * n2)
+        out[w, 0] = math.acos(min(1.0, max(-1.0, dot)))
+        phi = np.zeros(3)
+        for k in range(s + block // 2, s + block // 2 + block):
+            step = dt[0] if one_dt else dt[k]
+            for i in range(3):
+                phi[i] += gyr[k, i] * step
+        cx = (phi[1] * u1[2] - phi[2] * u1[1]) / n1
+        cy = (phi[2] * u1[0] - phi[0] * u1[2]) / n1
+        cz = (phi[0] * u1[1] - phi[1] * u1[0]) / n1
+        out[w, 1] = math.sqrt(cx * cx + cy * cy + cz * cz)
+        out[w, 2] = slow
+        m = 2.0 * block
+        out[w, 3] = max([math.sqrt(max(0.0, s2[i] / m - (s1[i] / m) ** 2)) for i in range(3)])
+        out[w, 4] = _median3(_diff_std(gyr, s, 2 * block)) / math.sqrt(2.0)
+
+
+@njit(error_model="numpy")
+def _diff_std(x, start, length):
+    """Per-axis standard deviation (3,) of the first differences of ``x[start:start+length]``."""
+    s1 = np.zeros(3)
+    s2 = np.zeros(3)
+    m = length - 1
+    for k in range(start + 1, start + length):
+        for i in range(3):
+            d = x[k, i] - x[k - 1, i]
+            s1[i] += d
+            s2[i] += d * d
+    out = np.zeros(3)
+    for i in range(3):
+        out[i] = math.sqrt(max(0.0, s2[i] / m - (s1[i] / m) ** 2))
+    return out
+
+
+@njit(error_model="numpy")
+def _median3(v):
+    return max(min(v[0], v[1]), min(max(v[0], v[1]), v[2]))
+
+
 def _window_rows(n: int, block: int) -> NDArray[np.int64]:
-    """Sample indices (W, 2 block) of the windows: every block with the next one, or at most
+    """First sample of each window (two blocks): every block with the next one, or at most
     :data:`MOTION_MAX_WINDOWS` such pairs evenly spread over a long recording."""
     if n // block - 1 <= MOTION_MAX_WINDOWS:
-        starts = np.arange(0, n - 2 * block + 1, block)
-    else:
-        starts = np.linspace(0, n - 2 * block, MOTION_MAX_WINDOWS).astype(np.int64)
-    return starts[:, None] + np.arange(2 * block)
-
-
-def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+        return np.arange(0, n - 2 * block + 1, block)
+    return np.linspace(0, n - 2 * block, MOTION_MAX_WINDOWS).astype(np.int64)
 
 
 def check_gyro_against_gravity(
