@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/units_check.py [BROAD_DIR]
 
 For each trial: the median ratio of the gyro's rotation to the accelerometer's change of
-gravity direction (turning windows used), the gyro's noise density while the accelerometer
-shows the device still (°/s/√Hz, windows used), in rad/s over the whole trial and for its first
-35 s in °/s, and the time of one comparison.
+gravity direction (turning windows used), the gyro's noise density (°/s/√Hz) and mean rate
+across gravity (rad/s) while the accelerometer shows the device still (windows used), in
+rad/s over the whole trial and for its first 35 s in °/s, and the time of one comparison.
 """
 
 from __future__ import annotations
@@ -23,13 +23,14 @@ DEFAULT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "broa
 
 def _row(c) -> str:
     noise = math.degrees(c.still_noise_rad_s_sqrt_hz)
-    return f"{c.ratio:7.3f} ({c.n_turning:3d}) {noise:8.4f} ({c.n_still:3d})"
+    drift = c.still_drift_rad_s
+    return f"{c.ratio:7.3f} ({c.n_turning:3d}) {noise:8.4f} {drift:7.4f} ({c.n_still:3d})"
 
 
 def main(folder: Path) -> None:
     print(
-        f"{'trial':40s} {'rad/s: ratio (n)':>16s} {'noise (n)':>14s} | "
-        f"{'first 35 s in °/s':>17s} {'noise (n)':>14s} | ms"
+        f"{'trial':40s} {'rad/s: ratio (n)':>16s} {'noise drift (n)':>22s} | "
+        f"{'first 35 s in °/s':>17s} {'noise drift (n)':>22s} | ms"
     )
     for path in sorted(folder.iterdir()):
         if path.suffix not in (".hdf5", ".mat"):

@@ -182,10 +182,21 @@ def test_slow_motion_in_degrees_is_named_with_its_factor(rng):
 
 def test_wrong_rate_is_named_by_the_gravity_comparison(rng):
     gyr, acc, _, dt = _slow_motion(rng)
-    with pytest.raises(ValueError, match=r"periods are .*× too short.*rate_hz"):
-        v.check_units(gyr, acc, None, dt_s=dt / 10.0)  # rate_hz 1000 given for 100 Hz data
-    with pytest.raises(ValueError, match=r"periods are .*× too long"):
-        v.check_units(gyr, acc, None, dt_s=dt * 10.0)
+    with pytest.raises(ValueError, match=r"periods are .*× too long.*rate_hz"):
+        v.check_units(gyr, acc, None, dt_s=dt * 10.0)  # rate_hz 10 given for 100 Hz data
+
+
+def test_linear_acceleration_without_rotation_is_not_a_unit_slip(rng):
+    """A vehicle's push tilts the specific force, the gyro rightly reads nothing (ratio ~0):
+    not judged (tests/test_mekf.py's external-acceleration scenario)."""
+    n, dt = 3000, 0.01
+    t = np.arange(n) * dt
+    acc = np.tile([0.0, 0.0, 9.81], (n, 1)) + rng.normal(0.0, 0.03, (n, 3))
+    acc[(t > 5) & (t < 15), 0] += 2.0 * np.sin(np.pi * t[(t > 5) & (t < 15)])  # 0.5 Hz sway
+    gyr = rng.normal(0.0, np.radians(0.01) * 10.0, (n, 3))
+    c = v.compare_gyro_with_gravity(gyr, acc, dt)
+    assert c.n_turning >= v.MOTION_MIN_WINDOWS and c.ratio < 0.2
+    v.check_units(gyr, acc, None, dt_s=dt)
 
 
 def test_still_recording_in_degrees_is_caught_by_its_noise(rng):
@@ -201,6 +212,10 @@ def test_still_recording_in_degrees_is_caught_by_its_noise(rng):
     v.check_units(gyr, acc, None, dt_s=dt)
     with pytest.raises(ValueError, match=r"gyr looks like °/s .*noisy while the accelerometer"):
         v.check_units(gyr * DEG_PER_RAD, acc, None, dt_s=np.full(n, dt))
+    # synthetic noise far beyond a MEMS gyro's, but no drift across gravity: not judged
+    noisy = rng.normal(0.0, 0.05, (n, 3))  # 0.29 °/s/√Hz at 100 Hz (tests/test_record.py)
+    assert np.degrees(v.compare_gyro_with_gravity(noisy, acc, dt).still_noise_rad_s_sqrt_hz) > 0.1
+    v.check_units(noisy, acc, None, dt_s=dt)
 
 
 def test_too_short_or_undecided_recordings_pass(rng):

@@ -204,11 +204,15 @@ MOTION_SLOW_ACC_FRACTION = 0.1
 MOTION_STILL_ACC_STD_M_S2 = 0.25
 #: Fewest windows of a kind for a verdict.
 MOTION_MIN_WINDOWS = 5
-#: Turning windows: the gyro's unit is wrong when the median ratio leaves [1/8, 8].
+#: Turning windows: the gyro's unit is wrong when the median ratio exceeds this (a ratio
+#: below 1 is not judged: a linear acceleration tilts the specific force without rotation).
 MOTION_MAX_RATIO = 8.0
-#: Still windows: no MEMS gyro of this class is noisier than 0.1 °/s/√Hz (MPU6050 0.005,
-#: MPU9250 0.01); a °/s gyro read as rad/s is 57× noisier than it is.
+#: Still windows: a °/s gyro read as rad/s is 57× noisier and 57× more biased than it is.
+#: Both at once: noisier than any MEMS gyro of this class (0.1 °/s/√Hz; MPU6050 0.005,
+#: MPU9250 0.01) and turning faster than 0.15 rad/s (8.6 °/s) across gravity while gravity
+#: stays within 1°.
 MAX_GYRO_NOISE_RAD_S_SQRT_HZ = math.radians(0.1)
+MAX_STILL_DRIFT_RAD_S = 0.15
 _DEG_PER_RAD = 180.0 / math.pi
 
 
@@ -217,14 +221,16 @@ class GravityComparison:
     """What :func:`compare_gyro_with_gravity` found (NaN where no window decides).
 
     ``ratio``: median gyro rotation / gravity rotation over ``n_turning`` windows;
-    ``still_noise_rad_s_sqrt_hz``: median gyro white-noise density over ``n_still`` windows
-    in which the accelerometer shows the device still.
+    ``still_noise_rad_s_sqrt_hz``: median gyro white-noise density and ``still_drift_rad_s``
+    median mean rate across gravity over ``n_still`` windows in which the accelerometer
+    shows the device still.
     """
 
     ratio: float
     n_turning: int
     still_noise_rad_s_sqrt_hz: float
     n_still: int
+    still_drift_rad_s: float = math.nan
 
 
 def compare_gyro_with_gravity(
@@ -240,8 +246,9 @@ def compare_gyro_with_gravity(
     :math:`u` alone). Turning windows (:math:`\theta_a \ge 1°`, |acc| within 10 % of its
     median) give the ratio :math:`\theta_g/\theta_a`: ~1 in rad/s with the right periods,
     ~57.3 for °/s. Still windows (gravity turned < 1°, every acc axis steadier than
-    0.25 m/s²) give the gyro's
-    noise density :math:`\operatorname{std}(\Delta\omega)/\sqrt 2 \cdot \sqrt{\Delta t}`.
+    0.25 m/s²) give the gyro's noise density
+    :math:`\operatorname{std}(\Delta\omega)/\sqrt 2 \cdot \sqrt{\Delta t}` and its mean
+    rate across gravity :math:`|\bar\omega \times u_1|`.
     """
     n = gyr.shape[0]
     dt = np.asarray(dt_s, dtype=np.float64).reshape(-1)
@@ -252,9 +259,9 @@ def compare_gyro_with_gravity(
     if n < 2 * block:
         return GravityComparison(math.nan, 0, math.nan, 0)
     starts = _window_rows(n, block)
-    stats = np.empty((starts.shape[0], 5))
+    stats = np.empty((starts.shape[0], 6))
     _window_stats(gyr, acc, dt, starts, block, _median_norm(acc), stats)
-    tilt, turn, slow, acc_std, noise = stats.T
+    tilt, turn, slow, acc_std, noise, drift = stats.T
     turning = (slow > 0) & (tilt >= MOTION_MIN_TILT_RAD)
     still = (acc_std < MOTION_STILL_ACC_STD_M_S2) & (tilt < MOTION_MIN_TILT_RAD)
     return GravityComparison(
@@ -262,14 +269,15 @@ def compare_gyro_with_gravity(
         int(turning.sum()),
         float(np.median(noise[still]) * math.sqrt(median_dt)) if still.any() else math.nan,
         int(still.sum()),
+        float(np.median(drift[still])) if still.any() else math.nan,
     )
 
 
 @njit(error_model="numpy")
 def _window_stats(gyr, acc, dt, starts, block, g, out):
     """Per window (rows of ``out``): gravity's turn θ_a (rad), the gyro's turn θ_g (rad),
-    1.0 when every |acc| is within 10 % of ``g``, the largest acc axis std (m/s²), and the
-    median over axes of std(Δω)/√2 (rad/s)."""
+    1.0 when every |acc| is within 10 % of ``g``, the largest acc axis std (m/s²), the
+    median over axes of std(Δω)/√2 (rad/s) and the mean rate across gravity (rad/s)."""
     one_dt = dt.shape[0] == 1
     for w in range(starts.shape[0]):
         s = starts[w]
@@ -308,6 +316,14 @@ def _window_stats(gyr, acc, dt, starts, block, g, out):
         m = 2.0 * block
         out[w, 3] = max([math.sqrt(max(0.0, s2[i] / m - (s1[i] / m) ** 2)) for i in range(3)])
         out[w, 4] = _median3(_diff_std(gyr, s, 2 * block)) / math.sqrt(2.0)
+        mean = np.zeros(3)
+        for k in range(s, s + 2 * block):
+            for i in range(3):
+                mean[i] += gyr[k, i] / m
+        ax = (mean[1] * u1[2] - mean[2] * u1[1]) / n1
+        ay = (mean[2] * u1[0] - mean[0] * u1[2]) / n1
+        az = (mean[0] * u1[1] - mean[1] * u1[0]) / n1
+        out[w, 5] = math.sqrt(ax * ax + ay * ay + az * az)
 
 
 @njit(error_model="numpy")
@@ -349,30 +365,25 @@ def check_gyro_against_gravity(
     c = compare_gyro_with_gravity(gyr, acc, dt_s)
     if c.n_turning >= MOTION_MIN_WINDOWS:
         _check_ratio(c.ratio)
-    if c.n_still >= MOTION_MIN_WINDOWS and c.still_noise_rad_s_sqrt_hz > (
-        MAX_GYRO_NOISE_RAD_S_SQRT_HZ
-    ):
+    noisy = c.still_noise_rad_s_sqrt_hz > MAX_GYRO_NOISE_RAD_S_SQRT_HZ
+    if c.n_still >= MOTION_MIN_WINDOWS and noisy and c.still_drift_rad_s > MAX_STILL_DRIFT_RAD_S:
         noise_dps = c.still_noise_rad_s_sqrt_hz * _DEG_PER_RAD
         raise ValueError(
-            f"gyr looks like °/s (read as rad/s, it is {noise_dps:.3g} °/s/√Hz noisy while the "
-            f"accelerometer shows the device still; MEMS gyros: ≤ 0.1): multiply by π/180"
+            f"gyr looks like °/s (read as rad/s, it turns {c.still_drift_rad_s:.3g} rad/s across "
+            f"gravity and is {noise_dps:.3g} °/s/√Hz noisy while the accelerometer shows the "
+            "device still; MEMS gyros: ≤ 0.1 °/s/√Hz): multiply by π/180"
         )
 
 
 def _check_ratio(ratio: float) -> None:
-    if 1 / MOTION_MAX_RATIO <= ratio <= MOTION_MAX_RATIO:
+    if not ratio > MOTION_MAX_RATIO:
         return
     seen = f"rotation {ratio:.3g}× the accelerometer's"
     if _DEG_PER_RAD / 3 <= ratio <= _DEG_PER_RAD * 3:
         raise ValueError(f"gyr looks like °/s ({seen}): multiply by π/180")
-    if ratio > 1:
-        raise ValueError(
-            f"gyr is not in rad/s, or the sample periods are {ratio:.3g}× too long ({seen}): "
-            "convert the gyro to rad/s, check rate_hz / t_s"
-        )
     raise ValueError(
-        f"gyr is not in rad/s, or the sample periods are {1 / ratio:.3g}× too short ({seen}): "
-        "check rate_hz / t_s (t_s in s), convert the gyro to rad/s"
+        f"gyr is not in rad/s, or the sample periods are {ratio:.3g}× too long ({seen}): "
+        "convert the gyro to rad/s, check rate_hz / t_s"
     )
 
 
