@@ -264,11 +264,6 @@ def test_first_35_s_of_a_broad_trial_in_degrees_is_caught(broad_dir):
 
 
 @pytest.mark.broad
-@pytest.mark.xfail(
-    strict=True,
-    reason="needs ahrskit.estimate to pass its sample periods to check_units (api.py hunk "
-    "in the valid branch's report); remove this marker with that hunk",
-)
 @pytest.mark.parametrize("method", __import__("ahrskit.filters").filters.method_names())
 def test_first_35_s_of_a_broad_trial_in_degrees_raises_for_every_method(broad_dir, method):
     """The probe: the still start of a BROAD trial in °/s gave 62.4° of error (paper-ekf)."""

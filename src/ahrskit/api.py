@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ahrskit import quaternion
+from ahrskit import quaternion, validation
 from ahrskit.conventions import Conventions
 from ahrskit.filters import get_method, make_params
 from ahrskit.filters.base import non_finite_message
@@ -192,12 +192,14 @@ def estimate(
     gyr, acc, mag, rate_hz, t_s = _unpack_recording(gyr, acc, mag, rate_hz, t_s)
     spec = get_method(method)
     conv = Conventions.make(frame, declination_rad, sensor_axes)
-    gyr, acc, mag = _prepare(gyr, acc, mag, check_units)
+    gyr, acc, mag = _prepare(gyr, acc, mag, check_unit=False)
+    n = gyr.shape[0]
+    dt = sample_periods(n, rate_hz, t_s)
+    if check_units:
+        validation.check_units(gyr, acc, mag, dt_s=dt)
     if calibration is not None:
         gyr, acc, mag = _apply_calibration(calibration, gyr, acc, mag)
     gyr, acc, mag = conv.inputs(gyr, acc, mag)
-    n = gyr.shape[0]
-    dt = sample_periods(n, rate_hz, t_s)
     p = make_params(spec, preset, **params)
     options = {} if diagnostics or not spec.diagnostics_optional else {"diagnostics": False}
     quat, diag = spec.batch(gyr, acc, mag if spec.uses_mag else None, dt, p, **options)

@@ -132,12 +132,12 @@ class BlockRunner:
         gyr = as_samples(block.gyr, "gyr")
         acc = as_samples(block.acc, "acc", gyr.shape[0])
         mag = None if block.mag is None else as_samples(block.mag, "mag", gyr.shape[0])
+        dt = self._periods(block)
         if self._n == 0:
-            check_units(gyr, acc, mag)
+            check_units(gyr, acc, mag, dt_s=dt)
         if self.calibration is not None:
             gyr, acc, mag = self.calibration.apply(gyr=gyr, acc=acc, mag=mag)
         gyr, acc, mag = self.conventions.inputs(gyr, acc, mag)
-        dt = self._periods(block)
         quat, diagnostics = self._step(gyr, acc, mag if self.spec.uses_mag else None, dt)
         n0, self._n = self._n, self._n + gyr.shape[0]
         times = (np.asarray(block.t_s, dtype=np.float64) if block.t_s is not None
