@@ -56,7 +56,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--calibration", metavar="JSON", help="calibration (ahrskit calibrate's JSON)")
     p.add_argument("--param", action="append", default=[], metavar="name=value",
                    help="override one parameter of the method (repeatable)")
-    p.add_argument("--params", metavar="FILE", help="parameters of `ahrskit tune` (tuned/*.json)")
+    p.add_argument("--params", metavar="FILE", help="parameters of `ahrskit tune` or `ahrskit noise`")
     p.add_argument("--quat-order", choices=QUAT_ORDERS, default="wxyz",
                    help="quaternion columns: wxyz (default) or xyzw (ROS, scipy)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -119,16 +119,14 @@ def plan_jobs(args) -> list[Job]:
 
 def method_options(args) -> dict[str, Any]:
     """Keyword arguments of ahrskit.estimate from the method, parameter and convention options."""
-    from ahrskit.cli.evaluate import method_defaults, parse_value, read_params_file
+    from ahrskit.calibration.noise_params import params_for
+    from ahrskit.cli.evaluate import method_defaults, parse_value
     from ahrskit.parallel import split_method
 
     name, preset = split_method(args.method)
     params: dict[str, Any] = {}
     if args.params:
-        tuned_method, params = read_params_file(args.params)
-        if split_method(tuned_method)[0] != name:
-            raise ValueError(f"--params {args.params} is for {tuned_method!r}, not {name!r}; "
-                             f"pass --method {tuned_method}")
+        params = params_for(args.params, name)
     defaults = method_defaults(args.method)
     for item in args.param:
         key, sep, text = item.partition("=")

@@ -153,16 +153,24 @@ def parse_param_overrides(items: Sequence[str], methods: Sequence[str]) -> dict[
 
 
 def read_params_file(path: str | Path) -> tuple[str, dict[str, Any]]:
-    """(method, params) of a JSON file written by ``ahrskit tune``."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        method, params = data["method"], data["params"]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ValueError(f"{path}: not a parameter file of `ahrskit tune`: {exc}") from None
-    if not isinstance(method, str) or not isinstance(params, dict):
-        raise ValueError(f"{path}: 'method' must be a name and 'params' an object")
+    """(method, params) of the first entry of a file of ``ahrskit tune`` or ``ahrskit noise``."""
+    from ahrskit.calibration.noise_params import read_params_file as read_entries
+
+    method, params = next(iter(read_entries(path).items()))
     return method, params
+
+
+def params_file_entries(path: str | Path, wanted: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """The entries of a parameter file for the ``wanted`` methods (its first entry when none
+    of them is in it, or when none is wanted)."""
+    from ahrskit.calibration.noise_params import read_params_file as read_entries
+
+    entries = read_entries(path)
+    chosen = {m: v for m, v in entries.items() if m in wanted}
+    if chosen:
+        return chosen
+    method, values = next(iter(entries.items()))
+    return {method: values}
 
 
 def default_methods() -> list[str]:
@@ -190,10 +198,10 @@ def resolve_methods(args) -> tuple[list[str], dict[str, dict[str, Any]]]:
     methods = list(dict.fromkeys(args.methods or []))
     params: dict[str, dict[str, Any]] = {}
     for file in args.params:
-        method, values = read_params_file(file)
-        if method not in methods:
-            methods.append(method)
-        params.setdefault(method, {}).update(values)
+        for method, values in params_file_entries(file, methods).items():
+            if method not in methods:
+                methods.append(method)
+            params.setdefault(method, {}).update(values)
     if not methods:
         methods = default_methods()
     for method, values in parse_param_overrides(args.param, methods).items():
@@ -427,7 +435,8 @@ def run(args) -> int:
     doc = summarize(per_trial, groups)
     if failures:
         doc["failed"] = [{"item": f.name, "error": f.error} for f in failures]
-    tuned = sorted({read_params_file(file)[0] for file in args.params})
+    tuned = sorted({m for file in args.params
+                    for m in params_file_entries(file, args.methods or [])})
     if tuned:
         doc["tuned"] = tuned
     if args.save:
