@@ -56,7 +56,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--calibration", metavar="JSON", help="calibration (ahrskit calibrate's JSON)")
     p.add_argument("--param", action="append", default=[], metavar="name=value",
                    help="override one parameter of the method (repeatable)")
-    p.add_argument("--params", metavar="FILE", help="parameters of `ahrskit tune` or `ahrskit noise`")
+    p.add_argument("--params", metavar="FILE",
+                   help="parameters of `ahrskit tune` or `ahrskit noise`")
     p.add_argument("--quat-order", choices=QUAT_ORDERS, default="wxyz",
                    help="quaternion columns: wxyz (default) or xyzw (ROS, scipy)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
