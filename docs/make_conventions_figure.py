@@ -37,7 +37,7 @@ def _panel(ax, frame: str, q_enu) -> None:
         ax.quiver(0, 0, 0, *axis, color="0.6", arrow_length_ratio=0.08, lw=1)
         ax.text(*(axis * 1.08), f"{'xyz'[k]}: {name}", color="0.35", fontsize=8)
     corners = np.array([[0.6, 0.35, 0], [0.6, -0.35, 0], [-0.6, -0.35, 0], [-0.6, 0.35, 0]])
-    board = _display(frame, Q.rotate(q, corners))  # the board's outline, in body coordinates, to earth
+    board = _display(frame, Q.rotate(q, corners))  # the outline, body to earth
     ax.add_collection3d(_poly(board))
     for k, (name, colour) in enumerate(zip(body_names, ("C3", "C2", "C0"), strict=True)):
         axis = _display(frame, Q.rotate(q, np.eye(3)[k]) * 0.9)
