@@ -203,16 +203,21 @@ def estimate_file(job: Job, options: dict[str, Any], args, console) -> dict[str,
     if counted is not None and counted[0] > args.block_samples:
         stats = _estimate_in_blocks(job, options, args, counted, console)
     else:
-        stats = _estimate_whole(job, options, args)
+        stats = _estimate_whole(job, options, args, console)
     return {"out": str(job.out), "plot": None if job.plot is None else str(job.plot), **stats}
 
 
-def _estimate_whole(job: Job, options: dict[str, Any], args) -> dict[str, Any]:
+def _estimate_whole(job: Job, options: dict[str, Any], args, console) -> dict[str, Any]:
+    import contextlib
+
     import ahrskit
     from ahrskit.io import load
 
-    rec = load(job.source)
-    est = ahrskit.estimate(rec, **options)
+    busy = (console.status(f"{_escape(job.source.name)}: estimating")
+            if console.is_terminal and not args.json else contextlib.nullcontext())
+    with busy:
+        rec = load(job.source)
+        est = ahrskit.estimate(rec, **options)
     write_estimate(job.out, est, args.quat_order)
     if job.plot is not None:
         from ahrskit.plots import plot_estimate
