@@ -48,7 +48,8 @@ def test_compiled_kernel_is_algorithm_1(rng):
     gyr = smooth_rates(n, dt, rng, amplitude_rad_s=0.5)
     q = integrate_body_rates(quaternion.from_euler(0.1, 0.2, 0.3), gyr, dt)
     acc, mag = _noisy(q, rng)
-    est = ahrskit.estimate(gyr, acc, mag, rate_hz=1 / dt, preset="paper")
+    est = ahrskit.estimate(gyr, acc, mag, rate_hz=1 / dt, preset="paper",
+                           method="paper-ekf")
     ref = _reference_algorithm1(gyr, acc, mag, dt, paper_ekf.PAPER)
     assert np.max(np.abs(ref[:, 1])) < 1.2
     assert np.allclose(wrap(est.euler - ref), 0.0, atol=1e-9)
@@ -61,7 +62,8 @@ def test_paper_preset_is_table_5():
     # x0 = 0: the first output is one Algorithm-1 step away from zero, towards the measurement
     n = 5
     acc = np.tile([0.0, 9.80665 * np.sin(0.5), 9.80665 * np.cos(0.5)], (n, 1))
-    est = ahrskit.estimate(np.zeros((n, 3)), acc, rate_hz=100.0, preset="paper")
+    est = ahrskit.estimate(np.zeros((n, 3)), acc, rate_hz=100.0, preset="paper",
+                           method="paper-ekf")
     k = (10.0 + 0.001) / (10.0 + 0.001 + 0.03)
     assert est.euler[0, 0] == pytest.approx(k * 0.5, rel=1e-12)
 
@@ -109,7 +111,8 @@ def test_default_preset_is_rate_independent_paper_preset_is_not(rng):
         n = int(6 * rate)
         acc = np.tile([0.0, 9.80665 * np.sin(0.3), 9.80665 * np.cos(0.3)], (n, 1))
         acc[: int(rate)] = [0.0, 0.0, 9.80665]
-        est = ahrskit.estimate(np.zeros((n, 3)), acc, rate_hz=rate, preset=preset)
+        est = ahrskit.estimate(np.zeros((n, 3)), acc, rate_hz=rate, preset=preset,
+                               method="paper-ekf")
         k = np.argmax(est.euler[:, 0] > 0.3 * (1 - np.exp(-1)))
         return k / rate - 1.0
 
@@ -128,7 +131,7 @@ def test_bias_states_converge(rng):
     est = ahrskit.estimate(gyr + bias, acc, mag, rate_hz=100.0, method="paper-ekf-bias")
     b = est.diagnostics["gyr_bias"][-500:].mean(0)
     assert np.allclose(b, bias, atol=2e-3)
-    plain = ahrskit.estimate(gyr + bias, acc, mag, rate_hz=100.0)
+    plain = ahrskit.estimate(gyr + bias, acc, mag, rate_hz=100.0, method="paper-ekf")
     assert np.mean(angle_error_rad(est.quat, q)[-2000:]) < np.mean(
         angle_error_rad(plain.quat, q)[-2000:]
     )
@@ -137,8 +140,8 @@ def test_bias_states_converge(rng):
 def test_params_validation():
     with pytest.raises(ValueError, match="go together"):
         ahrskit.estimate(np.zeros((3, 3)), np.tile([0, 0, 9.8], (3, 1)), rate_hz=10,
-                         q_per_step_rad2=0.1)
+                         method="paper-ekf", q_per_step_rad2=0.1)
     with pytest.raises(ValueError, match="positive"):
         ahrskit.estimate(np.zeros((3, 3)), np.tile([0, 0, 9.8], (3, 1)), rate_hz=10,
-                         gyr_noise_rad_s_sqrt_hz=-1.0)
+                         method="paper-ekf", gyr_noise_rad_s_sqrt_hz=-1.0)
     assert dataclasses.replace(paper_ekf.DEFAULT).per_step is False
