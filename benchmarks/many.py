@@ -12,10 +12,10 @@ Each (batch, method, mode) runs in a fresh process: ``serial`` is a plain loop o
 ``ahrskit.estimate`` (the baseline); ``default`` is ``estimate_many(items, method=M)`` as a
 new user calls it (the pool, if the cost model starts one, is started inside the timed
 call). For the dev trials (short) ``default`` and ``serial`` alternate in one process,
-``--rounds`` times each (the first default call is a new user's); the medians are reported
-with the range of default / serial per round. ``dask`` is ``estimate_many(...,
-dask=ADDRESS)`` against ``dask scheduler`` and two ``dask worker`` processes (one thread
-each) started for the run. The method's kernels
+``--rounds`` times each, with ``jobs=2`` (the pool forced) in turn (the first default call
+is a new user's); the medians are reported with the range of default / serial per round.
+``dask`` is ``estimate_many(..., dask=ADDRESS)`` against ``dask scheduler`` and two
+``dask worker`` processes (one thread each) started for the run. The method's kernels
 are loaded before timing in every mode. Peak memory: the process's maximum RSS, and that
 of its largest worker (pool workers: ``RUSAGE_CHILDREN``; Dask workers: ``VmHWM``).
 The load average is printed: the machine may be shared.
@@ -122,17 +122,18 @@ def serial_loop(items: list, method: str) -> list:
 
 
 def round_robin(items: list, method: str, rounds: int) -> dict:
-    """``default`` then ``serial``, alternately, ``rounds`` times each in this process (the
-    first default call is a new user's); walls in s."""
+    """``default``, ``serial`` and ``jobs=2`` (the pool forced) in turn, ``rounds`` times
+    each in this process (the first default call is a new user's); walls in s."""
     from ahrskit.parallel import estimate_many, shutdown_pool
     from ahrskit.parallel.pool import current_pool
 
-    walls: dict[str, list[float]] = {"default": [], "serial": []}
+    walls: dict[str, list[float]] = {"default": [], "serial": [], "jobs2": []}
     pools = []
     for _ in range(rounds):
         walls["default"].append(_timed(lambda: estimate_many(items, method=method)))
         pools.append(None if current_pool() is None else current_pool().method)
         walls["serial"].append(_timed(serial_loop, items, method))
+        walls["jobs2"].append(_timed(lambda: estimate_many(items, method=method, jobs=2)))
     shutdown_pool()
     return {**walls, "pools": pools, "items": len(items),
             "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -237,19 +238,21 @@ def _timed(fn, *args) -> float:
 def table(results: dict) -> str:
     lines = [
         "| batch (items, samples) | method | serial s | default s | default / serial "
-        "| dask (2 workers) s | peak MB serial | default: this + worker | dask: this + worker |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| jobs=2 s | dask (2 workers) s | peak MB serial | default: this + worker "
+        "| dask: this + worker |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for (batch, method), r in results.items():
         s, d, k = r["serial"], r["default"], r["dask"]
         batch = f"{batch} ({s['items']}, {r['samples']:.2g})"
         second = f" (first call {d['first_s']:.2f})" if "first_s" in d else ""
+        jobs2 = f"{np.median(d['jobs2']):.2f}" if "jobs2" in d else "–"
         if "serial" in d:  # rounds: the range of default / serial per round
             ratios = np.array(d["default"]) / np.array(d["serial"])
             second += f"; per round {ratios.min():.2f}–{ratios.max():.2f}"
         lines.append(
             f"| {batch} | {method} | {s['wall_s']:.2f} | {d['wall_s']:.2f}{second} "
-            f"| {d['wall_s'] / s['wall_s']:.2f} | {k['wall_s']:.2f} | {s['peak_mb']:.0f} "
+            f"| {d['wall_s'] / s['wall_s']:.2f} | {jobs2} | {k['wall_s']:.2f} | {s['peak_mb']:.0f} "
             f"| {d['peak_mb']:.0f} + {d['worker_peak_mb']:.0f} "
             f"| {k['peak_mb']:.0f} + {k['worker_peak_mb']:.0f} |"
         )
