@@ -347,7 +347,7 @@ def test_evaluate_on_a_dask_scheduler(trial_dir, capsys):
     distributed = pytest.importorskip("distributed")
     base = ["evaluate", trial_dir, "--method", "vqf", "--method", "imufusion", "--json"]
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
     ) as cluster:
         _, out, _ = run_cli([*base, "--dask", cluster.scheduler_address], capsys)
     _, local, _ = run_cli([*base, "--jobs", "1"], capsys)
