@@ -15,11 +15,12 @@ method's kernels; a fork; a spawn and a kernel load otherwise), :math:`t_{task}`
 per-task cost of a queue round trip, and :math:`B_{out}` the bytes of results sent back
 at :math:`b` s/byte. The pool is used when :math:`T_p < 0.8\,T_s`.
 
-:math:`c` starts from :data:`NS_PER_SAMPLE` (``ahrskit.estimate`` on one idle core of a
-2-core x86-64, measured by ``benchmarks/many.py --rates``) and is replaced by what this
-process measures on each item it runs itself (a running mean of the last items). The ratio
-of measured to tabled throughput also scales the start-up costs: on a loaded machine both
-grow alike.
+:math:`c` starts from :data:`NS_PER_SAMPLE` (``ahrskit.estimate`` on one idle core of this
+2-core x86-64: docs/speed.md, and issue 20's loop over the 11 dev trials, 0.22 s for mekf and
+0.46 s for mekf-smoother; ``benchmarks/many.py --rates`` measures them again) and is
+replaced by what this process measures on each item it runs itself (a running mean of the
+last items). The ratio of measured to tabled throughput also scales the start-up costs: on a
+loaded machine both grow alike.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-#: ns per sample of ``ahrskit.estimate`` per method, one idle core (benchmarks/many.py --rates).
+#: ns per sample of ``ahrskit.estimate`` per method, one idle core (see the module docstring).
 NS_PER_SAMPLE = {
     "paper-ekf": 150.0,
     "paper-ekf-bias": 200.0,
