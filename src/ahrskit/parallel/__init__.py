@@ -93,7 +93,7 @@ def _check_method(method: str, params: dict[str, Any]) -> None:
 
 def estimate_many(
     recordings: Iterable[Recording | str | os.PathLike],
-    method: str = "paper-ekf",
+    method: str = "mekf",
     executor: Executor | None = None,
     *,
     jobs: int | str | None = None,
