@@ -368,3 +368,38 @@ def test_text_mode_hello_comment_sets_config():
     assert h is not None and h.has_mag and h.asa == (176, 177, 165)
     assert (h.gyro_range_dps, h.accel_range_g, h.rate_hz) == (1000, 8, 200)
     assert parser.stats.unparseable_lines == 0
+
+
+def test_frames_stamped_late_by_a_loaded_host_are_kept():
+    """The Linux I2C driver stamps samples with the host clock: after a 150 ms stall of the
+    host every later stamp is late; the frames are real (seen in the full suite, loaded)."""
+    t = [1000 + 10_000 * k + (150_000 if k >= 5 else 0) for k in range(10)]
+    frames = [encode_sample(k, t[k], (k, 0, 0), (0, 0, 0), (0, 0, 0), 1) for k in range(10)]
+    parser = FrameParser()
+    got = samples_of(parser.feed(encode_hello(Hello()) + b"".join(frames)) + parser.finish())
+    assert [s.seq for s in got] == list(range(10))
+    assert [s.t_us for s in got] == t
+    assert parser.stats.dropped == 0 and parser.stats.implausible == 0
+
+
+def test_a_frame_stamped_late_between_its_neighbours_is_kept():
+    t = [1000 + 10_000 * k for k in range(8)]
+    t[4] = t[3] + 150_000  # polled late ...
+    t[5] = t[4] + 300  # ... and the next one right after it, then on time again
+    t[6], t[7] = t[5] + 200, t[5] + 10_200
+    frames = [encode_sample(k, t[k], (k, 0, 0), (0, 0, 0), (0, 0, 0), 1) for k in range(8)]
+    parser = FrameParser()
+    got = samples_of(parser.feed(encode_hello(Hello()) + b"".join(frames)) + parser.finish())
+    assert [s.seq for s in got] == list(range(8))
+    assert parser.stats.dropped == 0 and parser.stats.implausible == 0
+
+
+def test_a_held_frame_out_of_time_order_is_refused():
+    t = [1000 + 10_000 * k for k in range(8)]
+    frames = [encode_sample(k, t[k], (k, 0, 0), (0, 0, 0), (0, 0, 0), 1) for k in range(8)]
+    late = encode_sample(4, t[3] + 150_000, (4, 0, 0), (0, 0, 0), (0, 0, 0), 1)
+    parser = FrameParser()
+    data = b"".join(frames[:4]) + late + b"".join(frames[5:])
+    got = samples_of(parser.feed(encode_hello(Hello()) + data) + parser.finish())
+    assert [s.seq for s in got] == [0, 1, 2, 3, 5, 6, 7]  # 4 claims a time after 5
+    assert parser.stats.implausible == 1 and parser.stats.dropped == 1

@@ -73,7 +73,8 @@ class ParserStats:
         CRC-valid hello frames not believed (impossible fields, or not confirmed by the next
         sample frame); they changed no configuration.
     time_jumps : int
-        Confirmed gaps longer than ``plausibility.MAX_GAP_S`` (device time moved forward).
+        Jumps of sequence number or device time beyond what one frame may claim, believed
+        because the next frames confirmed them (a long loss, a stall of the sender).
     lines, unparseable_lines : int
         Text lines seen / text lines that were not a sample (text parser only).
     """

@@ -12,10 +12,12 @@ frame continues its predecessor when
     \left| \frac{\Delta t}{T} - 1 - m \right| \le k + 0.05\,(m + 1)
 
 (:math:`T` the nominal period from the hello frame, :math:`T_{max}` = ``MAX_GAP_S``,
-:math:`k` = ``SLACK_PERIODS``: the firmware stamps a sample when it *sees* data-ready, up to
-a 25 ms bus hang late, and the next one on time; 5 % for the chip's clock error. Without
-a known period only the first two bounds apply, with :math:`m \le` ``MAX_GAP_FRAMES``). A
-frame that does not continue the stream is held; it is believed only when the next
+:math:`k` = ``SLACK_PERIODS`` periods but at least ``SLACK_S``: the firmware stamps a sample
+when it *sees* data-ready, up to a 25 ms bus hang late, and the Linux I2C driver with the
+host's clock; 5 % for the chip's clock error. Without a known period only the first two bounds
+apply, with :math:`m \le` ``MAX_GAP_FRAMES``). A frame that does not continue the stream is
+held. It is believed with the next frame that continues the stream when it lies between the
+two in sequence number and in time (it was stamped late); or when the next
 ``CONFIRM_FRAMES - 1`` frames continue *it*, and then the jump is a real one (frames lost for
 longer than ``MAX_GAP_S``, or a device reset when the time went backwards). Held frames that
 are never confirmed are counted in ``implausible``, never output.
@@ -56,8 +58,10 @@ TIME_MOD = 1 << 32
 MAX_GAP_S = 2.0
 #: Largest sequence gap believed from one frame when the period is unknown.
 MAX_GAP_FRAMES = 200
-#: Timestamp latency tolerated between two frames, in periods (a 25 ms bus hang at 100 Hz).
+#: Timestamp latency tolerated between two frames, in periods (a 25 ms bus hang at 100 Hz)
 SLACK_PERIODS = 3.0
+#: ... and at least this much, s (the Linux I2C driver stamps with a loaded host's clock).
+SLACK_S = 0.1
 #: Frames that must agree before a jump (or the start of a stream) is believed.
 CONFIRM_FRAMES = 3
 #: AK8963 16-bit output range, counts (±4912 µT).
@@ -107,7 +111,7 @@ def continues(prev: RawSample, seq: int, raw_t: int, period_us: float | None) ->
     if period_us is None:
         return missing if missing <= MAX_GAP_FRAMES else None
     by_time = dt / period_us - 1.0
-    slack = SLACK_PERIODS + 0.05 * (missing + 1)
+    slack = max(SLACK_PERIODS, SLACK_S * 1e6 / period_us) + 0.05 * (missing + 1)
     if missing > MAX_GAP_S * 1e6 / period_us or abs(by_time - missing) > slack:
         return None
     return missing
@@ -192,8 +196,9 @@ class StreamGate:
         if last is not None:
             missing = continues(last, sample.seq, sample.t_us, self.period_us)
             if missing is not None:
-                out.implausible += len(self._chain)
-                self._chain = []
+                self._release_between(sample, out)
+                last = self._last
+                missing = (sample.seq - last.seq - 1) % SEQ_MOD
                 self._emit(sample, missing, (sample.t_us - last.t_us) % TIME_MOD, out)
                 return
         self._hold(sample, out)
@@ -231,6 +236,20 @@ class StreamGate:
         self._apply_hello(hello, out)
         self._t_us = self._offset_us
         self._emit(sample, (sample.seq - hello.next_seq) % SEQ_MOD, sample.t_us, out)
+
+    def _release_between(self, sample: RawSample, out: Accepted) -> None:
+        """``sample`` continues the stream: held frames between it and the last one, in both
+        sequence number and time, are real (stamped late); the others are refused."""
+        chain, self._chain = self._chain, []
+        for held in chain:
+            last = self._last
+            gap = (sample.seq - last.seq) % SEQ_MOD
+            dt = (sample.t_us - last.t_us) % TIME_MOD
+            step = (held.t_us - last.t_us) % TIME_MOD
+            if 0 < (held.seq - last.seq) % SEQ_MOD < gap and 0 < step < dt:
+                self._emit(held, (held.seq - last.seq - 1) % SEQ_MOD, step, out)
+            else:
+                out.implausible += 1
 
     def _hold(self, sample: RawSample, out: Accepted) -> None:
         chain = self._chain
