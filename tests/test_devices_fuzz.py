@@ -158,3 +158,19 @@ def test_a_v1_frame_that_lost_a_byte_and_still_passes_its_crc_is_refused():
     got = [s for s in parser.feed(data) + parser.finish() if isinstance(s, RawSample)]
     assert [s.seq for s in got] == [0, 1, 2, 4, 5, 6, 7]
     assert parser.stats.implausible == 1 and parser.stats.dropped == 1
+
+
+def test_a_crc16_valid_unknown_v1_type_does_not_swallow_the_frames_behind_it():
+    """The 10⁷-frame fuzz missed one intact frame: a sample frame that lost its type byte reads
+    as an unknown type whose length field is the next byte; once in 65,536 its CRC-16 passes
+    and the parser skipped that many bytes — the intact frames behind it included."""
+    frames = [encode_sample(k, 1000 + 10_000 * k, (k, 0, 0), (0, 0, 0), (0, 0, 0), 1)
+              for k in range(6)]  # fmt: skip
+    body = bytes((0x1B, len(frames[3]))) + frames[3]  # unknown v1 type 0x1B around frame 3
+    crc = binascii.crc_hqx(body, 0xFFFF).to_bytes(2, "big")  # the 1-in-65,536 chance
+    parser = FrameParser()
+    data = b"".join(frames[:3]) + b"\xa5\x5a" + body + crc + b"".join(frames[4:])
+    data = encode_hello(Hello()) + data
+    got = [s for s in parser.feed(data) + parser.finish() if isinstance(s, RawSample)]
+    assert [s.seq for s in got] == list(range(6))
+    assert parser.stats.unknown_types == 0 and parser.stats.dropped == 0

@@ -167,6 +167,13 @@ class FrameParser:
                 pos += 1
                 continue
             v2 = wire_type & TYPE_V2
+            if expected is None and not v2:
+                # version 1 is frozen: an unknown v1 type is a false sync, never a frame whose
+                # CRC-16 (passed once in 65,536) would let it swallow the frames behind it
+                self.stats.false_syncs += 1
+                self._garbage(1)
+                pos += 1
+                continue
             body_end = pos + HEADER_BYTES + length
             end = body_end + (4 if v2 else 2)
             if n < end:
