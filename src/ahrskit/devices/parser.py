@@ -73,7 +73,8 @@ class ParserStats:
         CRC-valid hello frames not believed (impossible fields, or not confirmed by the next
         sample frame); they changed no configuration.
     time_jumps : int
-        Confirmed gaps longer than ``plausibility.MAX_GAP_S`` (device time moved forward).
+        Jumps of sequence number or device time beyond what one frame may claim, believed
+        because the next frames confirmed them (a long loss, a stall of the sender).
     lines, unparseable_lines : int
         Text lines seen / text lines that were not a sample (text parser only).
     """
@@ -166,6 +167,13 @@ class FrameParser:
                 pos += 1
                 continue
             v2 = wire_type & TYPE_V2
+            if expected is None and not v2:
+                # version 1 is frozen: an unknown v1 type is a false sync, never a frame whose
+                # CRC-16 (passed once in 65,536) would let it swallow the frames behind it
+                self.stats.false_syncs += 1
+                self._garbage(1)
+                pos += 1
+                continue
             body_end = pos + HEADER_BYTES + length
             end = body_end + (4 if v2 else 2)
             if n < end:
