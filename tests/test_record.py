@@ -279,9 +279,9 @@ def test_record_simulate_stores_the_true_orientation_and_evaluate_uses_it(tmp_pa
         argv = ["record", "--simulate", "--seconds", "20", "--faults", spec, "--sim-speed", "50"]
         assert cli(record, [*argv, "--out", str(tmp_path / name), "--json"]) == 0
         assert json.loads(capsys.readouterr().out)["reference"] == "simulator truth"
-    rec = load(tmp_path / "run.csv")
-    assert np.array_equal(rec.quat_ref, counts.quat[kept])
-    with h5py.File(tmp_path / "run.h5") as h5:  # io's HDF5 reader: see docs/protocol.md
+    for name in ("run.csv", "run.h5"):
+        assert np.array_equal(load(tmp_path / name).quat_ref, counts.quat[kept])
+    with h5py.File(tmp_path / "run.h5") as h5:
         assert np.array_equal(h5["quat_ref"][()], counts.quat[kept])
     assert cli(evaluate, ["evaluate", str(tmp_path / "run.csv"), "--method", "mekf", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)

@@ -97,7 +97,8 @@ class Recording:
 
 
 def mag_valid_from_status(status: NDArray[np.integer]) -> NDArray[np.bool_]:
-    """Magnetometer samples that hold a measurement: the device's ``MAG_OVERFLOW`` bit clear."""
-    from ahrskit.devices.protocol import STATUS_MAG_OVERFLOW
+    """Magnetometer samples that hold a measurement: neither the device's ``MAG_OVERFLOW``
+    bit nor the host's ``MAG_ABSENT`` (a board back from a reset without its magnetometer)."""
+    from ahrskit.devices.protocol import STATUS_MAG_INVALID
 
-    return (np.asarray(status, dtype=np.int64) & STATUS_MAG_OVERFLOW) == 0
+    return (np.asarray(status, dtype=np.int64) & STATUS_MAG_INVALID) == 0
