@@ -473,8 +473,10 @@ def peak_rss_mb():
             if line.startswith("VmHWM:"):
                 return int(line.split()[1]) / 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+usage = resource.getrusage(resource.RUSAGE_SELF)
 print(json.dumps({"import_s": t1 - t0, "first_estimate_s": t2 - t1,
-                  "first_update_s": None if offline else t3 - t2, "max_rss_mb": peak_rss_mb()}))
+                  "first_update_s": None if offline else t3 - t2, "max_rss_mb": peak_rss_mb(),
+                  "process_cpu_s": usage.ru_utime + usage.ru_stime}))
 """
 
 
@@ -641,7 +643,7 @@ def markdown(results: dict[str, Any]) -> str:
             lines.append(f"| {r['method']} | {r['estimator_update_us']:.2f} µs | "
                          f"{'' if raw is None else f'{raw:.2f} µs'} |")
     lines += ["", "| start-up (fresh process) | import | first estimate | first update | "
-              "peak RSS |", "| --- | ---: | ---: | ---: | ---: |"]
+              "peak RSS | process CPU |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
     for r in results.get("startup", []):
         if "import_s" in r:
             what = "empty cache" if r["empty_cache_before"] else "cache filled"
@@ -649,7 +651,7 @@ def markdown(results: dict[str, Any]) -> str:
             lines.append(f"| {r['method']}, {r['run']} run ({what}) | {r['import_s']:.2f} s | "
                          f"{r['first_estimate_s']:.2f} s | "
                          f"{'offline' if upd is None else f'{upd:.3f} s'} | "
-                         f"{r['max_rss_mb']:.0f} MB |")
+                         f"{r['max_rss_mb']:.0f} MB | {r.get('process_cpu_s', 0.0):.1f} s |")
     if results.get("memory"):
         lines += ["", "| peak memory of estimate (beyond the input) | with diagnostics | "
                   "diagnostics=False |", "| --- | ---: | ---: |"]
