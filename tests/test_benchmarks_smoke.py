@@ -42,10 +42,10 @@ def test_quick_benchmark_reports_every_field(tmp_path):
     assert len(scaling["methods"]["paper-ekf"]["seconds"]) == 1
     assert (tmp_path / "scaling.png").is_file()
     assert "| paper-ekf |" in table.read_text()
-    # the goals table: one row per issue-5 target, each from the same round-robin runs
+    # the goals table: one row per speed target, each from the same round-robin runs
     contest = {r["method"] for r in res["batch_contest"]}
     assert {"paper-ekf", "mekf", "mekf-smoother"} <= contest
     goals = [g["goal"] for g in res["goals"]]
     assert "paper-ekf batch / vqf online batch" in goals
     assert all(isinstance(g["met"], bool) for g in res["goals"])
-    assert "| issue 5 goal |" in table.read_text()
+    assert "| goal | measured | target | met |" in table.read_text()
