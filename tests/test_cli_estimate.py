@@ -34,7 +34,7 @@ def test_estimate_file_equals_the_library_and_draws_a_figure(tmp_path, capsys):
     assert entry["duration_s"] == pytest.approx(len(rec) / rec.rate_hz)
     assert 0.0 <= entry["rest_fraction"] <= 1.0 and 0.0 <= entry["mag_used_fraction"] <= 1.0
     assert entry["out"] == str(out) and entry["warnings"] == []
-    assert np.array_equal(load_estimate(out)["quat"], ahrskit.estimate(rec).quat)
+    assert np.array_equal(load_estimate(out).quat, ahrskit.estimate(rec).quat)
     assert fig.stat().st_size > 10_000 and fig.read_bytes()[:4] == b"\x89PNG"
 
 
@@ -50,11 +50,11 @@ def test_folder_options_and_no_overwrite(tmp_path, capsys):
     assert main(args) == 1  # b.csv is bad: reported by name, a.h5 still done
     err = capsys.readouterr().err
     assert "b.csv" in err and "a.h5" in err
-    quat = np.loadtxt(out / "a.estimate.csv", delimiter=",", comments="#", skiprows=4)[:, 1:5]
+    quat = load_estimate(out / "a.estimate.csv").quat  # 9 significant digits in a CSV
     expected = ahrskit.estimate(rec.gyr, rec.acc, rec.mag, t_s=np.arange(len(rec)) / rec.rate_hz,
                                 method="paper-ekf", frame="NED", declination_rad=np.radians(10),
                                 gyr_noise_rad_s_sqrt_hz=0.01).quat
-    assert np.allclose(quat, expected, atol=1e-15)
+    assert np.allclose(quat, expected, rtol=0, atol=5e-9)
     before = (out / "a.estimate.csv").stat().st_mtime_ns
     assert main(args) == 2  # the output exists: refused before any work
     assert "exists; pass --force" in capsys.readouterr().err
@@ -130,8 +130,8 @@ def test_every_broad_trial(broad_dir, tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)["files"]
     for path in paths:
         est = load_estimate(tmp_path / f"{path.stem}.estimate.csv")
-        assert np.allclose(est["quat"], ahrskit.estimate(load(path)).quat, atol=1e-15)
-        assert report[path.stem]["samples"] == est["quat"].shape[0]
+        assert np.allclose(est.quat, ahrskit.estimate(load(path)).quat, rtol=0, atol=5e-9)
+        assert report[path.stem]["samples"] == est.quat.shape[0]
 
 
 def test_live_keeps_the_angles_and_says_why_no_window_opens(tmp_path, capsys, monkeypatch):

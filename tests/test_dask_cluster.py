@@ -59,7 +59,7 @@ def test_a_worker_loads_the_file_itself(scheduler, trial_files):
         est = client.submit(estimate_task, ref, "paper-ekf", {}, pure=False).result()
         host_pid = client.submit(lambda: __import__("os").getpid(), pure=False).result()
     assert est is not STALE and host_pid != __import__("os").getpid()
-    assert np.array_equal(est.quat, ahrskit.estimate(rec.gyr, rec.acc, rec.mag,
+    assert np.array_equal(est.quat, ahrskit.estimate(rec.gyr, rec.acc, rec.mag, method="paper-ekf",
                                                      **rec.timing()).quat)  # fmt: skip
 
 

@@ -174,7 +174,8 @@ if {with_thread}:
     stop = threading.Event()
     threading.Thread(target=stop.wait, daemon=True).start()
 got = ahrskit.estimate_many(recs, method="paper-ekf", jobs=2)
-ref = [ahrskit.estimate(r.gyr, r.acc, r.mag, rate_hz=r.rate_hz) for r in recs]
+ref = [ahrskit.estimate(r.gyr, r.acc, r.mag, rate_hz=r.rate_hz, method="paper-ekf")
+       for r in recs]
 assert all(np.array_equal(a.quat, b.quat) for a, b in zip(got, ref))
 pool = current_pool()
 print("OK", None if pool is None else pool.method)

@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
             progress = _Progress(enabled=not args.json and sys.stderr.isatty())
             for block in session.blocks(seconds=args.seconds, stop=stop.is_set):
                 if writer is None:
-                    writer = _open_writer(args.out, session)
+                    writer = _open_writer(args.out, session, overwrite=args.force)
                 writer.append(
                     block.t_s, block.gyr, block.acc, block.mag, seq=block.seq, status=block.status
                 )
@@ -161,12 +161,13 @@ def check_output_path(path: str | Path, *, force: bool) -> None:
         raise ValueError(f"--out {path}: {target} is not writable; choose another --out")
 
 
-def _open_writer(path, session):
+def _open_writer(path, session, *, overwrite: bool):
     from ahrskit.io.writer import open_writer
 
     reader = session.reader
     return open_writer(
-        path, device=reader.config.to_dict(), rate_hz=reader.rate_hz, meta=reader.meta()
+        path, device=reader.config.to_dict(), rate_hz=reader.rate_hz, meta=reader.meta(),
+        overwrite=overwrite,
     )
 
 

@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ahrskit.quaternion import Q_ENU_TO_NED, conjugate, multiply
+from ahrskit.conventions import Q_ENU_TO_NED
+from ahrskit.quaternion import conjugate, multiply
 
 __all__ = ["FRD_TO_FLU", "flu_enu_to_frd_ned", "frd_ned_to_flu_enu"]
 
