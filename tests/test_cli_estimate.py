@@ -175,3 +175,34 @@ def test_evaluate_names_a_tuned_method(capsys):
     assert list(shown["mean"]) == ["mekf (tuned)", "vqf"]
     assert list(shown["trials"]["t"]) == ["mekf (tuned)", "vqf"]
     assert list(shown["groups"]["g"]) == ["mekf (tuned)"]
+
+
+def test_map_names_the_columns_of_a_logger_csv_and_the_report_lists_broken_rows(tmp_path, capsys):
+    """An Arduino logger's AccX…MagZ CSV in g, °/s and mG, with a broken row: --map names the
+    units, the estimate equals the library's on the same data in SI, the row is reported."""
+    rec = load(EXCERPT)
+    n = 600
+    t_ms = np.arange(n) * 1000.0 / rec.rate_hz
+    cols = np.c_[t_ms, rec.acc[:n] / 9.80665, np.degrees(rec.gyr[:n]), rec.mag[:n] * 10.0]
+    lines = ["Time,AccX,AccY,AccZ,GyroX,GyroY,GyroZ,MagX,MagY,MagZ"]
+    lines += [",".join(repr(float(v)) for v in row) for row in cols]
+    lines.insert(101, "1.0,2.0,3.0")  # a row cut short: line 102 of the file
+    src = tmp_path / "logger.csv"
+    src.write_text("\n".join(lines) + "\n")
+    names = {"t_ms": "Time", **{f"acc_{a}_g": f"Acc{a.upper()}" for a in "xyz"},
+             **{f"gyr_{a}_dps": f"Gyro{a.upper()}" for a in "xyz"},
+             **{f"mag_{a}_mg": f"Mag{a.upper()}" for a in "xyz"}}
+    argv = ["estimate", str(src), "--out", str(tmp_path / "est.h5"), "--json"]
+    argv += [f"--map={k}={v}" for k, v in names.items()]
+    assert main(argv) == 0
+    entry = json.loads(capsys.readouterr().out)["files"]["logger"]
+    assert [s["line"] for s in entry["load_report"]["skipped"]] == [102]
+    assert any("line 102" in w for w in entry["warnings"])
+    got = load_estimate(tmp_path / "est.h5").quat
+    parsed = load(src, columns=names)
+    assert np.allclose(parsed.acc, rec.acc[:n], rtol=1e-12, atol=1e-12)
+    expected = ahrskit.estimate(parsed).quat
+    assert np.array_equal(got, expected)
+    assert main([*argv[:1], str(src), "--out", str(tmp_path / "x.h5"), "--strict",
+                 *argv[4:]]) == 1  # --strict: the broken row fails the file, named
+    assert "line 102" in capsys.readouterr().err

@@ -26,7 +26,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from ahrskit.cli.common import add_device_arguments
+from ahrskit.cli.common import add_device_arguments, add_input_arguments, load_from_args
 from ahrskit.cli.view import add_view_arguments
 
 #: Exit statuses of file mode (see the module docstring).
@@ -67,6 +67,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
     p.add_argument("--plot", dest="plots", default=None, metavar="DIR", help="write plots into DIR")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_input_arguments(p)
     add_device_arguments(p)
     add_view_arguments(p)  # device mode: --view shows the magnetometer sphere filling
     p.set_defaults(func=run)
@@ -90,10 +91,9 @@ def run(args: argparse.Namespace) -> int:
     if args.kind is None:
         raise ValueError("--kind mag|accel|gyro is required with a FILE")
     from ahrskit.calibration import UnfitCaptureError, calibrate_recording
-    from ahrskit.io import load
 
     out_path = _usable_output(args.out, args.force)
-    rec = load(args.file)
+    rec = load_from_args(args, args.file)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

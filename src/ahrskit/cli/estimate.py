@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ahrskit.cli.common import add_input_arguments
 from ahrskit.cli.estimate_files import ESTIMATE_SUFFIXES, QUAT_ORDERS, EstimateSink, write_estimate
 
 DESCRIPTION = """\
@@ -62,6 +63,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="quaternion columns: wxyz (default) or xyzw (ROS, scipy)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_input_arguments(p)
     p.add_argument("--block-samples", type=int, default=BLOCK_THRESHOLD, metavar="N",
                    help=f"HDF5 recordings above N samples run in blocks of bounded memory "
                    f"(default {BLOCK_THRESHOLD})")
@@ -210,12 +212,12 @@ def _estimate_whole(job: Job, options: dict[str, Any], args, console) -> dict[st
     import contextlib
 
     import ahrskit
-    from ahrskit.io import load
+    from ahrskit.cli.common import load_from_args
 
     busy = (console.status(f"{_escape(job.source.name)}: estimating")
             if console.is_terminal and not args.json else contextlib.nullcontext())
     with busy:
-        rec = load(job.source)
+        rec = load_from_args(args, job.source)
         est = ahrskit.estimate(rec, **options)
     write_estimate(job.out, est, args.quat_order)
     if job.plot is not None:
@@ -224,7 +226,18 @@ def _estimate_whole(job: Job, options: dict[str, Any], args, console) -> dict[st
         plot_estimate(job.plot, est, title=job.source.name)
     stats = _Stats(options["method"], rec.mag is not None)
     stats.add(est)
-    return stats.summary()
+    return with_load_report(stats.summary(), rec.meta.get("load_report"))
+
+
+def with_load_report(summary: dict[str, Any], report: Any) -> dict[str, Any]:
+    """The summary with the file's load report (``load_report``) and its assumptions, skipped
+    rows and invalid magnetometer rows among the warnings."""
+    if report is None:
+        return summary
+    flagged = ("assumed", "skipped", "  ", "magnetometer")
+    notes = [line for line in report.summary()[1:] if line.startswith(flagged)]
+    return {**summary, "warnings": [*summary["warnings"], *notes],
+            "load_report": report.to_dict()}
 
 
 def _estimate_in_blocks(job, options, args, counted, console) -> dict[str, Any]:

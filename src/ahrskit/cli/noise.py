@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from ahrskit.calibration.still import StillLimits
+from ahrskit.cli.common import add_input_arguments
 
 #: Still detection for noise: looser than calibration's (a chip noisier than its datasheet
 #: must still count as still), over 1 s windows.
@@ -46,6 +47,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="datasheet to compare with (default: the recording's device, if known)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--json", action="store_true", help="print the document as JSON")
+    add_input_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -84,12 +86,12 @@ def _chip(args, rec) -> str | None:
 def run(args) -> int:
     """Run ``ahrskit noise``."""
     from ahrskit.calibration.noise_params import analyse_still, datasheet_ratio, params_document
-    from ahrskit.io import load
+    from ahrskit.cli.common import load_from_args
 
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and not args.force:
         raise ValueError(f"{out} exists; add --force to overwrite it")
-    rec = load(args.file)
+    rec = load_from_args(args, args.file)
     if rec.rate_hz is None:
         raise ValueError(f"{args.file}: the Allan deviation needs a uniform rate_hz")
     start, stop = still_span(rec, args.still)
