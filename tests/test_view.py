@@ -213,3 +213,18 @@ def test_view_command_serves_a_recording_and_prints_where(capsys):
 def test_view_command_rejects_a_missing_file(capsys):
     assert main(["view", "no/such/file.hdf5", "--view-port", "0"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_replay_reads_a_logger_csv_with_a_column_map(tmp_path):
+    """`ahrskit view FILE --map ...`: the recording is read with the user's column names."""
+    rec = load(EXCERPT)
+    n = 300
+    rows = np.c_[np.arange(n) / rec.rate_hz, rec.gyr[:n], rec.acc[:n] / 9.80665]
+    path = tmp_path / "logger.csv"
+    path.write_text("time;gx;gy;gz;ax;ay;az\n"
+                    + "\n".join(";".join(repr(float(v)) for v in r) for r in rows) + "\n")
+    names = {"t_s": "time", **{f"gyr_{a}_rad_s": f"g{a}" for a in "xyz"},
+             **{f"acc_{a}_g": f"a{a}" for a in "xyz"}}
+    rep = load_replay(path, "mekf-6d", load_options={"columns": names})
+    ref = estimate(rec.gyr[:n], rec.acc[:n], t_s=np.arange(n) / rec.rate_hz, method="mekf-6d")
+    np.testing.assert_allclose(rep.quat, ref.quat, rtol=0, atol=1e-12)

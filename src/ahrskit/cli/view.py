@@ -11,6 +11,7 @@ import argparse
 import sys
 import time
 
+from ahrskit.cli.common import add_input_arguments, parse_column_map
 from ahrskit.view.server import DEFAULT_HOST, DEFAULT_PORT
 
 
@@ -58,6 +59,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=None,
                    help="stop serving after this many seconds (default: until Ctrl-C)")
     add_view_arguments(p, switch=False)
+    add_input_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -68,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
     from ahrskit.view import load_replay, replay_payload
 
     params = method_overrides(args.method, args.param)
-    rep = load_replay(args.file, args.method, args.reference, **params)
+    options = {"columns": parse_column_map(args.map) or None, "strict": args.strict}
+    rep = load_replay(args.file, args.method, args.reference, load_options=options, **params)
     title = f"{rep.name} — {rep.method}" + (" vs reference" if rep.quat_ref is not None else "")
     server = start_view(args, "replay", title, replay=replay_payload(rep))
     try:

@@ -75,23 +75,24 @@ def _is_estimate_file(path: Path) -> bool:
 
 
 def load_replay(path: str | Path, method: str = "mekf", reference: str | Path | None = None,
-                **params: Any) -> Replay:
+                *, load_options: dict[str, Any] | None = None, **params: Any) -> Replay:
     """Read FILE: an estimate file as is, or a recording estimated with ``method``.
 
     ``reference``: a recording whose ``quat_ref`` is the reference of an estimate file (a
-    recording's own ``quat_ref`` is used otherwise).
+    recording's own ``quat_ref`` is used otherwise). ``load_options``: keywords of
+    :func:`ahrskit.io.load` for the recording (``columns``, ``strict``).
     """
     from ahrskit.io import load, load_estimate
 
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+    if not path.exists():
+        raise ValueError(f"{path}: no such file or folder")
     quat_ref = None if reference is None else load(reference).quat_ref
-    if _is_estimate_file(path):
+    if path.is_file() and _is_estimate_file(path):
         return as_replay(load_estimate(path), path.stem, quat_ref)
     from ahrskit import estimate
 
-    rec = load(path)
+    rec = load(path, **(load_options or {}))
     est = estimate(rec.gyr, rec.acc, rec.mag, rate_hz=rec.rate_hz, t_s=rec.t_s, method=method,
                    **params)
     return as_replay(est, rec.name or path.stem, rec.quat_ref if quat_ref is None else quat_ref)
