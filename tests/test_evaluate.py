@@ -435,3 +435,37 @@ def test_jobs_option_takes_auto_or_a_positive_count(trial_dir, capsys):
     assert parse_jobs("auto") is None and parse_jobs("3") == 3
     with pytest.raises(argparse.ArgumentTypeError, match="positive integer or auto"):
         parse_jobs("0")
+
+
+def test_evaluate_and_tune_read_a_csv_with_a_column_map(tmp_path, capsys):
+    """--map on evaluate and tune: a CSV with its own headers (gyro °/s, acc g, reference
+    quaternion) scores the same as the recording it was written from."""
+    from ahrskit.cli.main import main
+    from tests.conftest import DATA
+
+    rec = io.load(DATA / "broad_excerpt.hdf5")
+    n = 800
+    cols = np.c_[np.arange(n) / rec.rate_hz, np.degrees(rec.gyr[:n]), rec.acc[:n] / 9.80665,
+                 rec.quat_ref[:n]]
+    header = "time,GX,GY,GZ,AX,AY,AZ,QW,QX,QY,QZ"
+    path = tmp_path / "own.csv"
+    path.write_text(header + "\n" + "\n".join(",".join(repr(float(v)) for v in r)
+                                            for r in cols) + "\n")
+    names = {"t_s": "time", **{f"gyr_{a}_dps": f"G{a.upper()}" for a in "xyz"},
+             **{f"acc_{a}_g": f"A{a.upper()}" for a in "xyz"},
+             **{f"quat_ref_{c}": f"Q{c.upper()}" for c in "wxyz"}}
+    maps = [f"--map={k}={v}" for k, v in names.items()]
+    assert main(["evaluate", str(path), "--method", "mekf-6d", "--jobs", "1", "--json",
+                 *maps]) == 0
+    got = json.loads(capsys.readouterr().out)["trials"]["own"]["mekf-6d"]
+    est = ahrskit.estimate(rec.gyr[:n], rec.acc[:n], t_s=np.arange(n) / rec.rate_hz,
+                           method="mekf-6d")
+    want = broad_errors(est.quat, rec.quat_ref[:n], None)
+    assert got["inclination_deg"] == pytest.approx(want["inclination_deg"], rel=1e-6)
+    assert main(["evaluate", str(path), "--method", "mekf-6d", "--jobs", "1"]) == 2  # no map
+    capsys.readouterr()
+    out = tmp_path / "tuned.json"
+    assert main(["tune", str(path), "--method", "mekf-6d", "--param",
+                 "gyr_noise_rad_s_sqrt_hz=0.001:0.01", "--iterations", "1", "--grid", "3",
+                 "--jobs", "1", "--out", str(out), *maps]) == 0
+    assert json.loads(out.read_text())["method"] == "mekf-6d"

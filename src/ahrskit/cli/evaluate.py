@@ -21,7 +21,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ahrskit.cli.common import add_method_arguments, plain_text
+from ahrskit.cli.common import (
+    add_input_arguments,
+    add_method_arguments,
+    parse_column_map,
+    plain_text,
+)
 
 METRIC_KEYS = ("total_deg", "heading_deg", "inclination_deg")
 
@@ -57,6 +62,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="DIR", help="write error-over-time and bar-chart figures")
     p.add_argument("--trials-json", metavar="FILE", help="BROAD trials.json (default: beside)")
     add_parallel_arguments(p)
+    add_input_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -224,6 +230,7 @@ def evaluate_trials(
     jobs: int | None = None,
     executor=None,
     progress: bool = True,
+    load_options: dict[str, Any] | None = None,
 ) -> tuple[dict[str, dict[str, dict[str, Any]]], list]:
     """``({trial: {method: errors}}, failures)`` for every (trial, method), in parallel.
 
@@ -236,24 +243,32 @@ def evaluate_trials(
     stems = [p.stem for p in paths]
     if len(set(stems)) != len(stems):
         raise ValueError(f"two trials share a name: {sorted(stems)}")
-    tasks = [(str(p), m, params.get(m, {}), want_series) for p in paths for m in methods]
+    tasks = [(str(p), m, params.get(m, {}), want_series, load_options)
+             for p in paths for m in methods]
     with ProgressBar(progress, len(tasks), "evaluating") as advance:
         results = run_batch(
             evaluate_task, tasks,
-            names=[f"{p} [{m}]" for p, m, _, _ in tasks],
-            sizes=[_file_size(p) // FILE_BYTES_PER_SAMPLE for p, _, _, _ in tasks],
-            method=[m.partition(":")[0] for _, m, _, _ in tasks],
+            names=[f"{p} [{m}]" for p, m, *_ in tasks],
+            sizes=[_file_size(p) // FILE_BYTES_PER_SAMPLE for p, *_ in tasks],
+            method=[m.partition(":")[0] for _, m, *_ in tasks],
             jobs=jobs, executor=executor, progress=advance,
             result_bytes_per_sample=100 if want_series else 0,
         )  # fmt: skip
     out: dict[str, dict[str, dict[str, Any]]] = {}
     failures = []
-    for (path, method, _, _), res in zip(tasks, results, strict=True):
+    for (path, method, *_), res in zip(tasks, results, strict=True):
         if isinstance(res, ItemFailure):
             failures.append(res)
         else:
             out.setdefault(Path(path).stem, {})[method] = res
     return out, failures
+
+
+def load_options_of(args) -> dict[str, Any] | None:
+    """``--map``/``--strict`` as keywords of :func:`ahrskit.io.load` (None: the defaults)."""
+    columns = parse_column_map(getattr(args, "map", None) or [])
+    strict = bool(getattr(args, "strict", False))
+    return {"columns": columns, "strict": strict} if columns or strict else None
 
 
 def _file_size(path: str) -> int:
@@ -428,7 +443,8 @@ def run(args) -> int:
     groups = load_groups(paths, args.trials_json)
     with executor_for(args) as executor:
         per_trial, failures = evaluate_trials(
-            paths, methods, params, want_series=bool(args.plot), jobs=args.jobs, executor=executor
+            paths, methods, params, want_series=bool(args.plot), jobs=args.jobs,
+            executor=executor, load_options=load_options_of(args),
         )
     if not per_trial:
         raise ValueError("every trial failed:\n" + "\n".join(f"  {f}" for f in failures))

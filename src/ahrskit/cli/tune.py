@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from ahrskit.cli.common import plain_text
-from ahrskit.cli.evaluate import add_parallel_arguments, report_failures
+from ahrskit.cli.common import add_input_arguments, plain_text
+from ahrskit.cli.evaluate import add_parallel_arguments, load_options_of, report_failures
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -51,6 +51,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--grid", type=int, default=7, help="grid points per parameter (default 7)")
     p.add_argument("--out", default="best.json", help="output JSON (default best.json)")
     add_parallel_arguments(p)
+    add_input_arguments(p)
     p.set_defaults(func=run)
     return p
 
@@ -217,7 +218,7 @@ def run(args) -> int:
 
     # upper bound of tasks for the bar: start + iterations × params × grid, × trials
     total = (1 + args.iterations * len(ranges) * args.grid) * len(paths)
-    scorer = TrialScorer(paths, args.method, args.jobs)
+    scorer = TrialScorer(paths, args.method, args.jobs, load_options_of(args))
     with ProgressBar(True, total, f"tuning {args.method}") as advance, executor_for(args) as ex:
         scorer.executor, scorer.advance = ex, advance
         best, best_score, history = coordinate_search(
@@ -254,8 +255,10 @@ class TrialScorer:
     they loaded).
     """
 
-    def __init__(self, paths: Sequence[Path], method: str, jobs: int | None) -> None:
+    def __init__(self, paths: Sequence[Path], method: str, jobs: int | None,
+                 load_options: dict[str, Any] | None = None) -> None:
         self.paths, self.method, self.jobs = list(paths), method, jobs
+        self.load_options = load_options
         self.executor: Any = None
         self.advance: Callable[[int, int | None], None] | None = None
         self.failures: list = []
@@ -266,12 +269,13 @@ class TrialScorer:
         from ahrskit.parallel import ItemFailure, evaluate_task, run_batch
         from ahrskit.parallel.tasks import FILE_BYTES_PER_SAMPLE
 
-        tasks = [(str(p), self.method, c, False) for c in cands for p in self.paths]
+        tasks = [(str(p), self.method, c, False, self.load_options)
+                 for c in cands for p in self.paths]
         offset, first = self.tasks_run, self.tasks_run == 0
         advance = self.advance
         res = run_batch(
             evaluate_task, tasks,
-            names=[f"{p} [{self.method} {c}]" for p, _, c, _ in tasks],
+            names=[f"{p} [{self.method} {c}]" for p, _, c, *_ in tasks],
             sizes=[Path(p).stat().st_size // FILE_BYTES_PER_SAMPLE for p, *_ in tasks],
             method=self.method.partition(":")[0], jobs=self.jobs, executor=self.executor,
             progress=None if advance is None else (lambda d, _t: advance(offset + d, None)),

@@ -86,11 +86,13 @@ def item_name(item: Any, index: int) -> str:
 
 
 @functools.lru_cache(maxsize=16)
-def load_cached(path: str) -> Recording:
-    """``ahrskit.io.load(path)``, keeping the last 16 files (a worker reuses its trials)."""
+def load_cached(path: str, columns: tuple[tuple[str, str], ...] = (),
+                strict: bool = False) -> Recording:
+    """``ahrskit.io.load(path, columns=dict(columns), strict=strict)``, keeping the last 16
+    files (a worker reuses its trials)."""
     from ahrskit.io import load
 
-    return load(path)
+    return load(path, columns=dict(columns) or None, strict=strict)
 
 
 def resolve(item: Recording | FileRef) -> Recording | str:
@@ -129,9 +131,11 @@ def split_method(name: str) -> tuple[str, str | None]:
 
 
 def evaluate_task(
-    path: str | Path, method: str, params: dict[str, Any], want_series: bool = False
+    path: str | Path, method: str, params: dict[str, Any], want_series: bool = False,
+    load_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """BROAD errors of ``method`` (``NAME`` or ``NAME:PRESET``) with ``params`` on a trial.
+    """BROAD errors of ``method`` (``NAME`` or ``NAME:PRESET``) with ``params`` on a trial
+    (read with ``load_options``: ``columns``, ``strict`` of :func:`ahrskit.io.load`).
 
     Returns ``{"total_deg", "heading_deg", "inclination_deg"}`` (RMSE over the movement
     samples, NaN reference ignored) and, with ``want_series``, ``"series"``: per-sample
@@ -139,7 +143,9 @@ def evaluate_task(
     """
     from ahrskit.metrics import broad_error_series, broad_errors
 
-    rec = load_cached(str(path))
+    opts = load_options or {}
+    rec = load_cached(str(path), tuple(sorted((opts.get("columns") or {}).items())),
+                      bool(opts.get("strict", False)))
     if rec.quat_ref is None:
         raise ValueError(f"{path}: no reference orientation (quat_ref); cannot evaluate")
     name, preset = split_method(method)
