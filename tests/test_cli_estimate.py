@@ -167,7 +167,7 @@ def test_version_and_plain_text_help(capsys):
 
 
 def test_evaluate_names_a_tuned_method(capsys):
-    from ahrskit.cli.evaluate import tuned_labels
+    from ahrskit.cli.evaluate_tables import tuned_labels
 
     doc = {"trials": {"t": {"mekf": 1, "vqf": 2}}, "groups": {"g": {"mekf": 1}},
            "mean": {"mekf": 1, "vqf": 2}}

@@ -385,7 +385,7 @@ def test_evaluate_plot_draws_the_diagnostics(trial_dir, tmp_path):
 
 
 def test_markdown_marks_the_best_method_of_each_row():
-    from ahrskit.cli.evaluate import markdown_table
+    from ahrskit.cli.evaluate_tables import markdown_table
 
     a = {"total_deg": 1.0, "heading_deg": 0.5, "inclination_deg": 0.7}
     b = {"total_deg": 2.0, "heading_deg": 0.2, "inclination_deg": 0.7}

@@ -16,8 +16,8 @@ per-task cost of a queue round trip, and :math:`B_{out}` the bytes of results se
 at :math:`b` s/byte. The pool is used when :math:`T_p < 0.8\,T_s`.
 
 :math:`c` starts from :data:`NS_PER_SAMPLE` (``ahrskit.estimate`` on one idle core of this
-2-core x86-64: docs/speed.md, and issue 20's loop over the 11 dev trials, 0.22 s for mekf and
-0.46 s for mekf-smoother; ``benchmarks/many.py --rates`` measures them again) and is
+2-core x86-64: docs/speed.md, and a plain loop over the 11 BROAD dev trials, 0.22 s for mekf
+and 0.46 s for mekf-smoother; ``benchmarks/many.py --rates`` measures them again) and is
 replaced by what this process measures on each item it runs itself (a running mean of the
 last items). The ratio of measured to tabled throughput also scales the start-up costs: on a
 loaded machine both grow alike.
