@@ -1,4 +1,8 @@
-"""The public entry points: :func:`estimate` for recordings, :class:`Estimator` for streams."""
+"""The public entry points: :func:`estimate` for recordings, :class:`Estimator` for streams.
+
+One module although it passes 400 lines: ``estimate``, ``Estimator`` and ``Estimate`` share
+the boundary helpers (sample checks, conventions, calibration) and their keywords must stay
+in step; the kernels and the stream contract they call live in :mod:`ahrskit.filters`."""
 
 from __future__ import annotations
 

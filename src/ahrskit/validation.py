@@ -2,6 +2,9 @@
 
 Kernels trust their inputs; everything a user hands to ahrskit passes through here first
 and fails with a ``ValueError`` that names the argument and what is wrong.
+
+Past 400 lines: the unit checks from the physics (gyro against gravity) sit beside the
+magnitude checks they complete; the next split would move them to a module of their own.
 """
 
 from __future__ import annotations

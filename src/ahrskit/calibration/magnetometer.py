@@ -32,6 +32,10 @@ Methods of :func:`fit_magnetometer`:
 Exports: :meth:`MagCalibration.to_fusion` (Fusion's ``c = S (u − h)``),
 :meth:`MagCalibration.to_matlab` (MATLAB ``magcal``: ``C = (D − b)·A`` with row vectors, so
 ``A = Sᵀ``, ``b = hᵀ``), :meth:`MagCalibration.to_minmax` (offsets and per-axis scales).
+
+Past 400 lines as one model (``m_cal = S (m − h)``) with its fits, their checks and
+exports; the ellipsoid algebra is already apart (:mod:`.ellipsoid`). The next split would
+put the diagonal and sphere fits in a module of their own.
 """
 
 from __future__ import annotations

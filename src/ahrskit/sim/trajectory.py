@@ -18,6 +18,9 @@ Rotations between protractor angles follow a rate profile with raised-cosine ram
 ``ramp_s`` and a plateau at the peak rate, so the angular rate and its derivative are
 continuous; a move too short for a plateau is a single raised cosine
 :math:`\dot a(τ) = \frac{Δ}{T}(1 - \cos 2πτ/T)` of duration :math:`T = 2|Δ|/\text{rate}`.
+
+Past 400 lines because every builder shares the closed-form Euler machinery above; the
+next split would put the platform schedule and the random motions in modules of their own.
 """
 
 from __future__ import annotations
