@@ -156,6 +156,12 @@ def test_calibrate_simulated(tmp_path, capsys):
     cfg = simulated_config("MPU9250", np.random.default_rng(2))
     truth = calibrate_device._SimulatedMotions(cfg, 2).field.hard_iron
     assert np.allclose(summary["mag"]["hard_iron_ut"], truth, atol=2.0)
+    # without --json the fitted values are printed, each with its unit in its name
+    lines = calibrate_device.fitted_lines(summary)
+    hard = next(line for line in lines if line.startswith("mag hard_iron_ut"))
+    printed = [float(v) for v in hard.split("[")[1].rstrip("]").split(",")]
+    assert np.allclose(printed, summary["mag"]["hard_iron_ut"], rtol=1e-3)
+    assert any(line.startswith("gyro_offset_rad_s") for line in lines)
 
 
 class _Bytes:

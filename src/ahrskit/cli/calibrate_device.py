@@ -330,6 +330,8 @@ def _report(console, summary: dict[str, Any], as_json: bool) -> None:
     if as_json:
         print(json.dumps(summary))
         return
+    for line in fitted_lines(summary):
+        console.print(line, highlight=False)
     for key, q in summary["quality"].items():
         colour = "green" if q["fit_ok"] else "yellow"
         console.print(f"[{colour}]{key}: {q['verdict']}[/{colour}]")
@@ -338,3 +340,20 @@ def _report(console, summary: dict[str, Any], as_json: bool) -> None:
     console.print(f"calibration saved to {summary['out']}")
     for path in summary["plots"]:
         console.print(f"plot: {path}")
+
+
+def fitted_lines(summary: dict[str, Any]) -> list[str]:
+    """The fitted values of ``summary``, one line each, unit in the name."""
+    def fmt(values) -> str:
+        return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+
+    lines = [f"gyro_offset_rad_s        {fmt(summary['gyro_offset_rad_s'])}",
+             f"accel_offset_m_s2        {fmt(summary['accel_offset_m_s2'])}"]
+    mag = summary["mag"]
+    if mag is not None:
+        lines.append(f"mag hard_iron_ut         {fmt(mag['hard_iron_ut'])}")
+        lines.append("mag soft_iron_unitless   "
+                     + fmt(v for row in mag["soft_iron_unitless"] for v in row))
+        if mag.get("field_ut") is not None:
+            lines.append(f"mag field_ut             {mag['field_ut']:.4g}")
+    return lines
