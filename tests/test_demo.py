@@ -42,6 +42,10 @@ def test_deterministic_per_seed():
 def test_cli_writes_report_and_prints_json(tmp_path, capsys):
     import argparse
 
+    import matplotlib
+
+    backend = matplotlib.get_backend()
+    matplotlib.use("svg")  # a caller's backend (a notebook's, say) must survive the figures
     parser = argparse.ArgumentParser()
     demo.add_parser(parser.add_subparsers())
     args = parser.parse_args(["demo", "--out", str(tmp_path), "--json", "--hold-s", "1"])
@@ -52,3 +56,5 @@ def test_cli_writes_report_and_prints_json(tmp_path, capsys):
                  "fig10_mpu9250.png", "calibration_MPU9250.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert json.loads((tmp_path / "table6.json").read_text())["nrmse"] == printed["nrmse"]
+    assert matplotlib.get_backend() == "svg"
+    matplotlib.use(backend)

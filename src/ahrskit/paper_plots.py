@@ -1,4 +1,5 @@
-"""Figures of the demo in the style of the paper's Fig. 9 and 10 (matplotlib, Agg)."""
+"""Figures of the demo in the style of the paper's Fig. 9 and 10 (matplotlib, saved without
+pyplot, so the caller's backend is left alone)."""
 
 from __future__ import annotations
 
@@ -7,20 +8,13 @@ from pathlib import Path
 import numpy as np
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_axis_tests(run, path: Path, title: str) -> Path:
     """One panel per tested axis: raw sensor angle, EKF estimates and truth (degrees)."""
-    plt = _pyplot()
+    from matplotlib.figure import Figure
+
     tests = list(run.tests.values())
-    fig, axes = plt.subplots(len(tests), 1, figsize=(9, 2.8 * len(tests)), squeeze=False)
+    fig = Figure(figsize=(9, 2.8 * len(tests)))
+    axes = fig.subplots(len(tests), 1, squeeze=False)
     for ax, test in zip(axes[:, 0], tests, strict=True):
         raw_name = {"accel": "accelerometer (eq. 4–5)", "mag": "magnetometer (eq. 6–8)"}[
             test.raw_label
@@ -38,5 +32,4 @@ def plot_axis_tests(run, path: Path, title: str) -> Path:
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
