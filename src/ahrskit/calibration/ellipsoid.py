@@ -41,9 +41,11 @@ from scipy import optimize
 
 __all__ = [
     "EllipsoidFit",
-    "fit_axis_aligned",
     "fit_ellipsoid",
+    "initial_inliers",
+    "jacobian_stats",
     "li_griffiths",
+    "robust_sigma",
     "symmetric_sqrt",
     "upper_to_symmetric",
 ]
@@ -215,27 +217,27 @@ def _unit_residual(x: NDArray[np.float64], center, matrix) -> NDArray[np.float64
     return np.linalg.norm((x - center) @ matrix.T, axis=1) - 1.0
 
 
-def _robust_sigma(e: NDArray[np.float64]) -> float:
+def robust_sigma(e: NDArray[np.float64]) -> float:
     return float(1.4826 * np.median(np.abs(e - np.median(e))))
 
 
-def _initial_inliers(x: NDArray[np.float64], trim_sigma: float) -> NDArray[np.bool_]:
+def initial_inliers(x: NDArray[np.float64], trim_sigma: float) -> NDArray[np.bool_]:
     """Drop wild samples by their distance from the median before any fit."""
     r = np.linalg.norm(x - np.median(x, axis=0), axis=1)
     scale = np.median(r)
     e = r / scale - 1.0
     # Loose: the distortion itself makes |x - median| vary by tens of %.
-    return np.abs(e - np.median(e)) <= max(2.0 * trim_sigma * _robust_sigma(e), 0.5)
+    return np.abs(e - np.median(e)) <= max(2.0 * trim_sigma * robust_sigma(e), 0.5)
 
 
 def _algebraic_trimmed(x, trim_sigma: float, max_iter: int):
-    inliers = _initial_inliers(x, trim_sigma)
+    inliers = initial_inliers(x, trim_sigma)
     center = matrix = None
     for _ in range(max_iter):
         center, w = li_griffiths(x[inliers])
         matrix = symmetric_sqrt(w)
         e = _unit_residual(x, center, matrix)
-        threshold = max(trim_sigma * _robust_sigma(e[inliers]), TRIM_FLOOR)
+        threshold = max(trim_sigma * robust_sigma(e[inliers]), TRIM_FLOOR)
         new = np.abs(e) <= threshold
         if new.sum() < MIN_SAMPLES:
             break
@@ -245,7 +247,7 @@ def _algebraic_trimmed(x, trim_sigma: float, max_iter: int):
     return center, matrix, inliers
 
 
-def _jacobian_stats(jac, residual) -> tuple[float, NDArray[np.float64]]:
+def jacobian_stats(jac, residual) -> tuple[float, NDArray[np.float64]]:
     """Condition number of ``jac`` and the standard errors of its first three parameters."""
     _, sv, vt = np.linalg.svd(jac, full_matrices=False)
     if not sv[-1] > 0:
@@ -277,7 +279,7 @@ def _refine(x, center, matrix):
     res = optimize.least_squares(
         residual, p0, jac=jacobian, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=200
     )
-    cond, center_std = _jacobian_stats(res.jac, res.fun)
+    cond, center_std = jacobian_stats(res.jac, res.fun)
     return res.x[:3], upper_to_symmetric(res.x[3:]), cond, center_std
 
 
@@ -322,13 +324,13 @@ def fit_ellipsoid(
         center, matrix, cond, center_std = _refine(xn[inliers], center, matrix)
         matrix = symmetric_sqrt(matrix @ matrix)  # keep it symmetric positive definite
         e = _unit_residual(xn, center, matrix)
-        threshold = max(trim_sigma * _robust_sigma(e[inliers]), TRIM_FLOOR)
+        threshold = max(trim_sigma * robust_sigma(e[inliers]), TRIM_FLOOR)
         new = np.abs(e) <= threshold
         if np.array_equal(new, inliers) or new.sum() < MIN_SAMPLES:
             break
         inliers = new
     threshold = max(
-        trim_sigma * _robust_sigma(_unit_residual(xn[inliers], center, matrix)), TRIM_FLOOR
+        trim_sigma * robust_sigma(_unit_residual(xn[inliers], center, matrix)), TRIM_FLOOR
     )
     e = _unit_residual((x_all - offset) / scale, center, matrix)
     return EllipsoidFit(
@@ -339,103 +341,3 @@ def fit_ellipsoid(
         condition_number=cond,
         center_std=center_std * scale,
     )
-
-
-def fit_axis_aligned(
-    samples: NDArray[np.float64],
-    *,
-    trim_sigma: float = 3.5,
-    max_iter: int = 5,
-    max_per_cell: int = 3,
-) -> EllipsoidFit:
-    r"""Fit an axis-aligned ellipsoid ``|diag(s) (m − h)| = 1`` (6 parameters), robustly.
-
-    Starts from the min/max centre and half-ranges and minimises the same residual as
-    :func:`fit_ellipsoid` with a diagonal matrix, trimming outliers. Unlike min/max it does not
-    need each axis to have pointed along the field: two full turns in two planes (the paper's
-    Z and Y rotations) determine it. ``max_per_cell`` as in :func:`fit_ellipsoid`.
-    """
-    x_all = np.asarray(samples, dtype=np.float64)
-    x = x_all[thin_mask(x_all, max_per_cell)]
-    if x.shape[0] < 6:
-        raise ValueError(f"an axis-aligned fit needs at least 6 samples; got {x.shape[0]}")
-    offset = np.median(x, axis=0)
-    unit = float(np.median(np.linalg.norm(x - offset, axis=1)))
-    if not unit > 0:
-        raise ValueError("the samples are all (nearly) equal; nothing to fit")
-    xn = (x - offset) / unit
-    inliers = _initial_inliers(xn, trim_sigma)
-    center, scale = _axis_aligned_start(xn[inliers])
-    # Bounds keep the solver out of the degenerate valley (a scale -> 0 with its centre -> ∞,
-    # a cylinder) that a capture short of one axis opens: ±3 radii, scales ×/÷ 5 of the start.
-    bounds = (
-        np.concatenate([center - 3.0 / scale, scale / 5.0]),
-        np.concatenate([center + 3.0 / scale, scale * 5.0]),
-    )
-    cond, center_std = float("inf"), np.full(3, np.inf)
-    for _ in range(max_iter):
-        center, scale, cond, center_std = _axis_aligned_refine(xn[inliers], center, scale, bounds)
-        if not cond < 1e6:
-            break  # undetermined: the report will say so; trimming cannot help
-        e = np.linalg.norm((xn - center) * scale, axis=1) - 1.0
-        new = np.abs(e) <= max(trim_sigma * _robust_sigma(e[inliers]), TRIM_FLOOR)
-        if np.array_equal(new, inliers) or new.sum() < 6:
-            break
-        inliers = new
-    e_fit = np.linalg.norm((xn[inliers] - center) * scale, axis=1) - 1.0
-    threshold = max(trim_sigma * _robust_sigma(e_fit), TRIM_FLOOR)
-    e = np.linalg.norm(((x_all - offset) / unit - center) * scale, axis=1) - 1.0
-    return EllipsoidFit(
-        center * unit + offset,
-        np.diag(scale / unit),
-        np.abs(e) <= threshold,
-        e,
-        cond,
-        center_std * unit,
-    )
-
-
-def _axis_aligned_start(x: NDArray[np.float64]):
-    """Linear algebraic fit of ``A x² + B y² + C z² + D x + E y + F z = 1`` (centre, scales);
-    the min/max centre and half-ranges when that is not an ellipsoid."""
-    design = np.hstack([x * x, x])
-    coef, *_ = np.linalg.lstsq(design, np.ones(x.shape[0]), rcond=None)
-    quad, lin = coef[:3], coef[3:]
-    if np.all(quad > 0):
-        center = -lin / (2 * quad)
-        level = 1.0 + np.sum(quad * center**2)
-        if level > 0:
-            return center, np.sqrt(quad / level)
-    lo, hi = np.percentile(x, [0.5, 99.5], axis=0)
-    if not np.all(hi - lo > 0):
-        raise ValueError("an axis was not swept at all (zero range); nothing to fit")
-    return 0.5 * (hi + lo), 2.0 / (hi - lo)
-
-
-def _axis_aligned_refine(x, center, scale, bounds):
-    def residual(p):
-        return np.linalg.norm((x - p[:3]) * p[3:], axis=1) - 1.0
-
-    def jacobian(p):
-        y = x - p[:3]
-        z = y * p[3:]
-        u = z / np.linalg.norm(z, axis=1, keepdims=True)
-        return np.hstack([-u * p[3:], u * y])
-
-    p0 = np.clip(np.concatenate([center, scale]), bounds[0], bounds[1])
-    res = optimize.least_squares(
-        residual,
-        p0,
-        jac=jacobian,
-        bounds=bounds,
-        method="trf",
-        x_scale="jac",
-        xtol=1e-10,
-        ftol=1e-10,
-        max_nfev=100,
-    )
-    center, scale = res.x[:3], res.x[3:]
-    # dimensionless columns: centre in units of the radius, scales relative
-    jac = res.jac * np.concatenate([np.full(3, 1.0 / np.mean(scale)), scale])[None, :]
-    cond, center_std = _jacobian_stats(jac, res.fun)
-    return center, scale, cond, center_std / np.mean(scale)

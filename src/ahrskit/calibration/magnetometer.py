@@ -19,7 +19,7 @@ Methods of :func:`fit_magnetometer`:
     :math:`\pm B\cos I` (horizontal part) instead of :math:`\pm B`, so its scale is off by
     :math:`1/\cos I` (28 % at São Paulo's I = −39°).
 ``"diagonal"``
-    Robust axis-aligned ellipsoid fit (:func:`~ahrskit.calibration.ellipsoid.fit_axis_aligned`):
+    Robust axis-aligned ellipsoid fit (:func:`~ahrskit.calibration.axis_aligned.fit_axis_aligned`):
     diagonal :math:`S` like min/max but fitted to the norm, so two full turns in two planes
     (the paper's captures) determine it without the inclination bias. Scale as ``"ellipsoid"``.
 ``"ellipsoid"``
@@ -47,7 +47,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ahrskit.calibration.ellipsoid import fit_axis_aligned, fit_ellipsoid
+from ahrskit.calibration.axis_aligned import fit_axis_aligned
+from ahrskit.calibration.ellipsoid import fit_ellipsoid
 from ahrskit.calibration.quality import (
     CaptureWarning,
     MagLimits,
