@@ -79,3 +79,26 @@ def test_octave_factors_stop_at_half_the_samples():
 def test_bad_input_is_a_clear_value_error(signal, kwargs, match):
     with pytest.raises(ValueError, match=match):
         allan(signal, 10.0, **kwargs)
+
+
+def _sums_in_order(x, factors):
+    """The Allan sums of allan.py's docstring, each added term by term in order of i."""
+    out = np.zeros((len(factors), x.shape[0]))
+    for c, row in enumerate(x.tolist()):
+        for j, m in enumerate(int(f) for f in factors):
+            acc = 0.0
+            for i in range(len(row) - 2 * m):
+                d = row[i + 2 * m] - 2.0 * row[i + m] + row[i]
+                acc += d * d
+            out[j, c] = acc / (len(row) - 2 * m)
+    return out
+
+
+@pytest.mark.parametrize("block", [1, 7, 64, 2048])
+def test_single_pass_sums_are_the_term_by_term_sums_bit_for_bit(block):
+    from ahrskit.calibration.allan import _avar_sums, _integrate
+
+    x = _integrate(np.column_stack([_signal(n=1500, seed=4), _signal(n=1500, seed=5)]), 100.0)
+    for factors in (octave_factors(1500), np.array([1, 3, 5, 7, 50, 365, 700, 749])):
+        expected = _sums_in_order(x, factors)
+        np.testing.assert_array_equal(_avar_sums(x, factors, block), expected)

@@ -9,8 +9,8 @@ for an averaging time :math:`τ = m τ_0`,
     σ^2(τ) = \frac{1}{2 τ^2 (N_x - 2m)} \sum_{i=0}^{N_x - 2m - 1}
              \left(x_{i+2m} - 2 x_{i+m} + x_i\right)^2
 
-(IEEE Std 952-1997 annex C; the estimator of ``allantools.oadev``). One pass per τ over the
-cumulative sum: linear in :math:`N` for each τ.
+(IEEE Std 952-1997 annex C; the estimator of ``allantools.oadev``). One pass over the
+cumulative sum for all τ (block by block of samples): linear in :math:`N` for each τ.
 
 Confidence intervals: :math:`\hat σ^2\,ν/σ^2 \sim χ^2_ν`, so the interval at ``confidence``
 :math:`c` is :math:`[\hat σ \sqrt{ν/χ^2_{ν,(1+c)/2}},\ \hat σ \sqrt{ν/χ^2_{ν,(1-c)/2}}]`
@@ -122,21 +122,92 @@ def _integrate(y: NDArray[np.float64], rate_hz: float) -> NDArray[np.float64]:
     return x
 
 
+#: Samples per block of :func:`_avar_sums`: the block's stretches of ``x`` at every offset
+#: (0, m, 2m for each factor) stay in the core's cache while all factors walk through it.
+BLOCK = 2048
+
+
+@njit(inline="always")
+def _chain(row: NDArray[np.float64], m: int, acc: float, lo: int, hi: int) -> float:
+    """``acc`` plus Σ_{lo ≤ i < hi} (x[i+2m] − 2 x[i+m] + x[i])², summed in order of i."""
+    ahead, middle = row[2 * m :], row[m:]
+    for i in range(np.uint64(lo), np.uint64(hi)):  # unsigned: no negative-index wrap test
+        d = ahead[i] - 2.0 * middle[i] + row[i]
+        acc += d * d
+    return acc
+
+
+@njit(inline="always")
+def _chain_to(
+    row: NDArray[np.float64],
+    factors: NDArray[np.int64],
+    acc: NDArray[np.float64],
+    j: int,
+    lo: int,
+    end: int,
+    count: NDArray[np.int64],
+) -> None:
+    """``acc[j]`` continued from i = ``lo`` to the end of the block or of its terms."""
+    acc[j] = _chain(row, factors[j], acc[j], lo, max(lo, min(end, count[j])))
+
+
 @njit
-def _avar_sums(x: NDArray[np.float64], factors: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Mean of (x[i+2m] − 2 x[i+m] + x[i])² per m (T, k), for each row of ``x`` (k, N_x)."""
+def _chain4(
+    row: NDArray[np.float64],
+    factors: NDArray[np.int64],
+    acc: NDArray[np.float64],
+    g: int,
+    lo: int,
+    hi: int,
+) -> None:
+    """:func:`_chain` for factors g..g+3 at once (four independent sums in registers)."""
+    m0, m1, m2, m3 = factors[g], factors[g + 1], factors[g + 2], factors[g + 3]
+    p0, q0, p1, q1 = row[m0:], row[2 * m0 :], row[m1:], row[2 * m1 :]
+    p2, q2, p3, q3 = row[m2:], row[2 * m2 :], row[m3:], row[2 * m3 :]
+    a0, a1, a2, a3 = acc[g], acc[g + 1], acc[g + 2], acc[g + 3]
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        x0 = row[i]
+        d0 = q0[i] - 2.0 * p0[i] + x0
+        d1 = q1[i] - 2.0 * p1[i] + x0
+        d2 = q2[i] - 2.0 * p2[i] + x0
+        d3 = q3[i] - 2.0 * p3[i] + x0
+        a0 += d0 * d0
+        a1 += d1 * d1
+        a2 += d2 * d2
+        a3 += d3 * d3
+    acc[g], acc[g + 1], acc[g + 2], acc[g + 3] = a0, a1, a2, a3
+
+
+@njit
+def _avar_sums(
+    x: NDArray[np.float64], factors: NDArray[np.int64], block: int = BLOCK
+) -> NDArray[np.float64]:
+    """Mean of (x[i+2m] − 2 x[i+m] + x[i])² per m (T, k), for each row of ``x`` (k, N_x).
+
+    One pass over ``x`` for all factors: block by block of i, every factor's sum continues
+    through the block, four factors at a time. Each sum still adds its terms in order of i,
+    so the result does not depend on ``block``.
+    """
     k, n = x.shape
-    out = np.zeros((factors.size, k))
+    t = factors.size
+    count = n - 2 * factors
+    out = np.zeros((t, k))
     for c in range(k):
         row = x[c]
-        for j in range(factors.size):
-            m = factors[j]
-            count = n - 2 * m
-            acc = 0.0
-            for i in range(count):
-                d = row[i + 2 * m] - 2.0 * row[i + m] + row[i]
-                acc += d * d
-            out[j, c] = acc / count
+        acc = np.zeros(t)
+        for start in range(0, count.max(), block):
+            end = start + block
+            g = 0
+            while g + 4 <= t:
+                shared = max(start, min(end, count[g : g + 4].min()))
+                _chain4(row, factors, acc, g, start, shared)
+                for j in range(g, g + 4):  # the group's longer sums finish the block alone
+                    _chain_to(row, factors, acc, j, shared, end, count)
+                g += 4
+            for j in range(g, t):
+                _chain_to(row, factors, acc, j, start, end, count)
+        for j in range(t):
+            out[j, c] = acc[j] / count[j]
     return out
 
 
