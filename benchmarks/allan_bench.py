@@ -1,19 +1,26 @@
 """Allan deviation speed, noise-model calibration, mekf gain from `ahrskit noise` parameters.
 
-Run: ``.venv/bin/python benchmarks/allan_bench.py [--samples 10000000] [--seeds 20]``.
+Run: ``.venv/bin/python benchmarks/allan_bench.py [--samples 10000000] [--seeds 20]
+[--speed-only] [--against REV]``.
 Prints (1) the time of :func:`ahrskit.calibration.allan` on N samples (best of 3, after
-compilation), (2) the spread of (fit − truth)/σ and the coverage of the 95 % intervals over
-simulated hour-long still recordings (the recordings of tests/test_noise_model.py), and
-(3) the inclination RMSE of ``mekf`` with its preset and with the parameters fitted to a
-10-minute still recording, on a chip whose noises are ×3 and ×⅓ the preset's.
+compilation; with ``--against REV``, alternately with the ``allan.py`` of git revision REV,
+best and median of 7 each, so that a loaded machine slows both alike), (2) the spread of
+(fit − truth)/σ and the coverage of the 95 % intervals over simulated hour-long still
+recordings (the recordings of tests/test_noise_model.py), and (3) the inclination RMSE of
+``mekf`` with its preset and with the parameters fitted to a 10-minute still recording, on a
+chip whose noises are ×3 and ×⅓ the preset's.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -34,6 +41,42 @@ def time_allan(n: int) -> tuple[float, float]:
         wall = min(wall, time.perf_counter() - t0)
         cpu = min(cpu, time.process_time() - c0)
     return wall, cpu
+
+
+def allan_at(rev: str, folder: str):  # type: ignore[no-untyped-def]
+    """``allan`` of ``src/ahrskit/calibration/allan.py`` at git revision ``rev``."""
+    root = Path(__file__).resolve().parent.parent
+    text = subprocess.run(["git", "show", f"{rev}:src/ahrskit/calibration/allan.py"],
+                          cwd=root, check=True, capture_output=True, text=True).stdout
+    path = Path(folder) / "allan_at_rev.py"
+    path.write_text(text.replace("from ahrskit._jit import njit", "from numba import njit"))
+    spec = importlib.util.spec_from_file_location("allan_at_rev", path)
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    sys.modules[spec.name] = module  # type: ignore[union-attr]  (its dataclass looks it up)
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    return module.allan
+
+
+def compare_allan(n: int, rev: str, rounds: int = 7) -> None:
+    """Time this tree's ``allan`` and revision ``rev``'s alternately; check equal output."""
+    from ahrskit.calibration import allan
+
+    y = np.random.default_rng(0).standard_normal(n)
+    with tempfile.TemporaryDirectory() as folder:
+        other = allan_at(rev, folder)
+        same = np.array_equal(allan(y, 100.0).adev, other(y, 100.0).adev)
+        times: dict[str, list[tuple[float, float]]] = {rev: [], "this tree": []}
+        for _ in range(rounds):
+            for name, fn in ((rev, other), ("this tree", allan)):
+                t0, c0 = time.perf_counter(), time.process_time()
+                fn(y, 100.0)
+                times[name].append((time.perf_counter() - t0, time.process_time() - c0))
+    print(f"allan on {n:.0e} samples, {rounds} alternate runs (same adev bits: {same}):")
+    for name, t in times.items():
+        a = np.asarray(t)
+        print(f"  {name:12s} wall best {a[:, 0].min():.2f} median {np.median(a[:, 0]):.2f} s, "
+              f"CPU best {a[:, 1].min():.2f} median {np.median(a[:, 1]):.2f} s")
+    print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 
 def calibration(seeds: int) -> None:
@@ -92,7 +135,10 @@ def main() -> None:
     p.add_argument("--samples", type=int, default=10_000_000)
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--speed-only", action="store_true", help="only time allan")
+    p.add_argument("--against", metavar="REV", help="time allan alternately with git REV's")
     args = p.parse_args()
+    if args.against:
+        compare_allan(args.samples, args.against)
     wall, cpu = time_allan(args.samples)
     print(f"allan on {args.samples:.0e} samples (1 axis, octave τ): {wall:.2f} s wall, "
           f"{cpu:.2f} s CPU (load average {os.getloadavg()[0]:.1f})")
