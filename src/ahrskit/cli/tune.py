@@ -10,6 +10,10 @@ values in parallel) and the best is kept. After an iteration without improvement
 that would only repeat scored points) the grids are refined: each new grid spans the two
 neighbouring points of the current best. Scores are cached, so no parameter set is run
 twice, and every counted iteration scores new points.
+
+``--params FILE`` (a file of ``ahrskit noise`` or ``ahrskit tune``) gives the starting
+point: its values of the searched parameters start the search, and its values of the others
+stay fixed throughout (instead of the method's defaults); the output file holds both.
 """
 
 from __future__ import annotations
@@ -46,6 +50,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         required=True,
         metavar="name=lo:hi[:log]",
         help="parameter range (repeatable)",
+    )
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        help="start from this parameter file of `ahrskit noise` or `ahrskit tune`",
     )
     p.add_argument("--iterations", type=int, default=3, help="coordinate sweeps (default 3)")
     p.add_argument("--grid", type=int, default=7, help="grid points per parameter (default 7)")
@@ -194,6 +203,8 @@ def command_line(args) -> str:
     parts = ["ahrskit", "tune", *args.paths, "--method", args.method]
     for p in args.param:
         parts += ["--param", p]
+    if getattr(args, "params", None):
+        parts += ["--params", str(args.params)]
     parts += ["--iterations", str(args.iterations), "--grid", str(args.grid), "--out", args.out]
     return " ".join(shlex.quote(x) for x in parts)
 
@@ -214,17 +225,19 @@ def run(args) -> int:
     ranges = [parse_range(t, defaults, args.method) for t in args.param]
     if len({r.name for r in ranges}) != len(ranges):
         raise ValueError("each parameter may be given once")
-    make_params(spec, preset, **{r.name: r.lo for r in ranges})
+    base = starting_params(args.params, args.method) if args.params else {}
+    make_params(spec, preset, **{**base, **{r.name: r.lo for r in ranges}})
+    fixed = {k: v for k, v in base.items() if k not in {r.name for r in ranges}}
 
     # upper bound of tasks for the bar: start + iterations × params × grid, × trials
     total = (1 + args.iterations * len(ranges) * args.grid) * len(paths)
-    scorer = TrialScorer(paths, args.method, args.jobs, load_options_of(args))
+    scorer = TrialScorer(paths, args.method, args.jobs, load_options_of(args), fixed)
     with ProgressBar(True, total, f"tuning {args.method}") as advance, executor_for(args) as ex:
         scorer.executor, scorer.advance = ex, advance
         best, best_score, history = coordinate_search(
             scorer.score,
             ranges,
-            {r.name: defaults[r.name] for r in ranges},
+            {r.name: base.get(r.name, defaults[r.name]) for r in ranges},
             iterations=args.iterations,
             points=args.grid,
             on_iteration=lambda it, best, value: print(
@@ -233,7 +246,7 @@ def run(args) -> int:
         )
     doc = {
         "method": args.method,
-        "params": best,
+        "params": {**fixed, **best},
         "score_deg": best_score,
         "trials": [p.stem for p in scorer.paths],
         "command": command_line(args),
@@ -246,19 +259,31 @@ def run(args) -> int:
     return report_failures("tune", scorer.failures, scorer.tasks_run)
 
 
+def starting_params(path: str | Path, method: str) -> dict[str, Any]:
+    """The values for ``method`` (``NAME`` or ``NAME:PRESET``; the file's entry for the
+    whole name, else for ``NAME``) in a parameter file of ``ahrskit noise`` or ``tune``."""
+    from ahrskit.calibration.noise_params import params_for, read_params_file
+    from ahrskit.parallel import split_method
+
+    entries = read_params_file(path)
+    return params_for(path, method if method in entries else split_method(method)[0])
+
+
 class TrialScorer:
     """Mean total RMSE (°) of candidates over the trials, run as one batch per call.
 
     A trial that fails with the first candidate is dropped from the search (and reported);
     a candidate that fails on a trial later scores +inf. Local batches share the pool of
     :mod:`ahrskit.parallel` (started once for the whole search; its workers keep the trials
-    they loaded).
+    they loaded). ``fixed``: values of the parameters not searched, given with every
+    candidate.
     """
 
     def __init__(self, paths: Sequence[Path], method: str, jobs: int | None,
-                 load_options: dict[str, Any] | None = None) -> None:
+                 load_options: dict[str, Any] | None = None,
+                 fixed: dict[str, Any] | None = None) -> None:
         self.paths, self.method, self.jobs = list(paths), method, jobs
-        self.load_options = load_options
+        self.load_options, self.fixed = load_options, dict(fixed or {})
         self.executor: Any = None
         self.advance: Callable[[int, int | None], None] | None = None
         self.failures: list = []
@@ -269,7 +294,7 @@ class TrialScorer:
         from ahrskit.parallel import ItemFailure, evaluate_task, run_batch
         from ahrskit.parallel.tasks import FILE_BYTES_PER_SAMPLE
 
-        tasks = [(str(p), self.method, c, False, self.load_options)
+        tasks = [(str(p), self.method, {**self.fixed, **c}, False, self.load_options)
                  for c in cands for p in self.paths]
         offset, first = self.tasks_run, self.tasks_run == 0
         advance = self.advance
