@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
+from collections.abc import Callable, Sequence
 
 
 def _positive_number(what: str, unit: str):
@@ -153,3 +155,39 @@ def load_from_args(args: argparse.Namespace, path):
 
     columns = parse_column_map(getattr(args, "map", None) or [])
     return load(path, columns=columns or None, strict=bool(getattr(args, "strict", False)))
+
+
+def print_listing(
+    rows: Sequence[dict[str, object]],
+    as_json: bool,
+    title: str,
+    columns: Sequence[str],
+    cells: Callable[[dict[str, object]], Sequence[str]],
+    *,
+    notes: Sequence[str] = (),
+    width: int | None = None,
+    highlight_notes: bool = True,
+) -> int:
+    """Print ``rows`` as a JSON list (``as_json``) or as a rich table, then ``notes``.
+
+    ``cells(row)`` gives a row's cells as rich markup (text from data must be escaped with
+    ``rich.markup.escape``); ``notes`` are plain text lines printed below the table. Returns
+    0, the command's exit status.
+    """
+    if as_json:
+        print(json.dumps(list(rows), indent=2))
+        return 0
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title=title)
+    for col in columns:
+        table.add_column(col)
+    for row in rows:
+        table.add_row(*cells(row))
+    console = Console(width=width)
+    console.print(table)
+    for note in notes:
+        console.print(escape(note), highlight=highlight_notes)
+    return 0

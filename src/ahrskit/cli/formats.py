@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
+
+from ahrskit.cli.common import print_listing
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -36,28 +37,22 @@ def format_table() -> list[dict[str, object]]:
 def run(args) -> int:
     """Run ``ahrskit formats``."""
     rows = format_table()
-    if args.json:
-        print(json.dumps(rows, indent=2))
-        return 0
-    from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
-
-    table = Table(title="ahrskit formats (ahrskit.io.load; docs/formats.md)")
-    for col in ("format", "suffixes", "writes", "needs", "what"):
-        table.add_column(col)
-    for r in rows:
-        needs = "-" if r["extra"] is None else f"extra {r['extra']} " + (
-            "(installed)" if r["installed"] else "(not installed)")
-        table.add_row(escape(str(r["name"])), " ".join(map(str, r["suffixes"])),
-                      ", ".join(map(str, r["writes"])) or "-", escape(needs),
-                      escape(str(r["description"])))
-    console = Console(width=160)
-    console.print(table)
     missing = [r for r in rows if r["extra"] and not r["installed"]]
-    for r in missing:
-        console.print(escape(f"{r['name']}: install with {r['install']}"))
-    if not missing:
-        console.print(escape("every format is installed (an extra: .venv/bin/pip install -e "
-                             "'.[ulog]', '.[ros]', '.[ardupilot]')"))
-    return 0
+    notes = [f"{r['name']}: install with {r['install']}" for r in missing] or [
+        "every format is installed (an extra: .venv/bin/pip install -e "
+        "'.[ulog]', '.[ros]', '.[ardupilot]')"
+    ]
+    return print_listing(rows, args.json, "ahrskit formats (ahrskit.io.load; docs/formats.md)",
+                         ("format", "suffixes", "writes", "needs", "what"), _cells,
+                         notes=notes, width=160)  # fmt: skip
+
+
+def _cells(r: dict[str, object]) -> list[str]:
+    """A format's cells: name, suffixes, writers, the extra it needs, description."""
+    from rich.markup import escape
+
+    needs = "-" if r["extra"] is None else f"extra {r['extra']} " + (
+        "(installed)" if r["installed"] else "(not installed)")
+    return [escape(str(r["name"])), " ".join(map(str, r["suffixes"])),
+            ", ".join(map(str, r["writes"])) or "-", escape(needs),
+            escape(str(r["description"]))]  # fmt: skip

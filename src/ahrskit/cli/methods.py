@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
+
+from ahrskit.cli.common import print_listing
 
 #: The recommended methods (mean total RMSE on the 12 BROAD trials, docs/mekf-speed.md:
 #: mekf 1.497°, mekf-smoother 1.250°; paper-ekf 14.15°).
@@ -56,24 +57,18 @@ def method_table() -> list[dict[str, object]]:
 
 def run(args) -> int:
     """Run ``ahrskit methods``."""
-    rows = method_table()
-    if args.json:
-        print(json.dumps(rows, indent=2))
-        return 0
-    from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
+    return print_listing(method_table(), args.json, "ahrskit methods",
+                         ("method", "installed", "streams", "recommended for", "summary"),
+                         _cells, notes=[f"optional {PEERS_HINT}"],
+                         highlight_notes=False)  # fmt: skip
 
-    table = Table(title="ahrskit methods")
-    for col in ("method", "installed", "streams", "recommended for", "summary"):
-        table.add_column(col)
-    for r in rows:
-        streams = ("yes" if r.get("stream") else "offline") if r["installed"] else ""
-        name = f"[bold]{escape(str(r['name']))}[/bold]" if r["recommended"] else escape(
-            str(r["name"]))
-        table.add_row(name, "yes" if r["installed"] else "no", streams,
-                      escape(str(r["recommended"])), escape(str(r["summary"])))
-    console = Console()
-    console.print(table)
-    console.print(escape(f"optional {PEERS_HINT}"), highlight=False)
-    return 0
+
+def _cells(r: dict[str, object]) -> list[str]:
+    """A method's cells (recommended ones in bold)."""
+    from rich.markup import escape
+
+    streams = ("yes" if r.get("stream") else "offline") if r["installed"] else ""
+    name = f"[bold]{escape(str(r['name']))}[/bold]" if r["recommended"] else escape(
+        str(r["name"]))
+    return [name, "yes" if r["installed"] else "no", streams,
+            escape(str(r["recommended"])), escape(str(r["summary"]))]  # fmt: skip
