@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ahrskit.calibration.accelerometer import AccelCalibration
 from ahrskit.calibration.gyroscope import GyroCalibration, bias_at
-from ahrskit.calibration.magnetometer import (
+from ahrskit.calibration.mag_calibration import (
     MagCalibration,
     _as_matrix3,
     _as_vector3,
