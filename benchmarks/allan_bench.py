@@ -3,12 +3,12 @@
 Run: ``.venv/bin/python benchmarks/allan_bench.py [--samples 10000000] [--seeds 20]
 [--speed-only] [--against REV]``.
 Prints (1) the time of :func:`ahrskit.calibration.allan` on N samples (best of 3, after
-compilation; with ``--against REV``, alternately with the ``allan.py`` of git revision REV,
-best and median of 7 each, so that a loaded machine slows both alike), (2) the spread of
-(fit − truth)/σ and the coverage of the 95 % intervals over simulated hour-long still
-recordings (the recordings of tests/test_noise_model.py), and (3) the inclination RMSE of
-``mekf`` with its preset and with the parameters fitted to a 10-minute still recording, on a
-chip whose noises are ×3 and ×⅓ the preset's.
+compilation; with ``--against REV``, alternately with the ``allan.py`` of git revision REV
+and with ``threads=2``, best and median of 7 each, so that a loaded machine slows all
+alike), (2) the spread of (fit − truth)/σ and the coverage of the 95 % intervals over
+simulated hour-long still recordings (the recordings of tests/test_noise_model.py), and
+(3) the inclination RMSE of ``mekf`` with its preset and with the parameters fitted to a
+10-minute still recording, on a chip whose noises are ×3 and ×⅓ the preset's.
 """
 
 from __future__ import annotations
@@ -65,9 +65,12 @@ def compare_allan(n: int, rev: str, rounds: int = 7) -> None:
     with tempfile.TemporaryDirectory() as folder:
         other = allan_at(rev, folder)
         same = np.array_equal(allan(y, 100.0).adev, other(y, 100.0).adev)
-        times: dict[str, list[tuple[float, float]]] = {rev: [], "this tree": []}
+        variants = {rev: other, "this tree": allan,
+                    "2 threads": lambda y, rate: allan(y, rate, threads=2)}
+        same &= np.array_equal(allan(y, 100.0).adev, variants["2 threads"](y, 100.0).adev)
+        times: dict[str, list[tuple[float, float]]] = {name: [] for name in variants}
         for _ in range(rounds):
-            for name, fn in ((rev, other), ("this tree", allan)):
+            for name, fn in variants.items():
                 t0, c0 = time.perf_counter(), time.process_time()
                 fn(y, 100.0)
                 times[name].append((time.perf_counter() - t0, time.process_time() - c0))

@@ -102,3 +102,24 @@ def test_single_pass_sums_are_the_term_by_term_sums_bit_for_bit(block):
     for factors in (octave_factors(1500), np.array([1, 3, 5, 7, 50, 365, 700, 749])):
         expected = _sums_in_order(x, factors)
         np.testing.assert_array_equal(_avar_sums(x, factors, block), expected)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threads_give_the_same_bits_and_leave_no_thread_behind(threads):
+    import threading
+
+    from ahrskit.parallel.pool import start_method
+
+    before = (threading.active_count(), start_method())
+    for y, taus in ((_signal(), None), (np.column_stack([_signal(seed=s) for s in (6, 7, 8)]),
+                                        [0.01, 0.05, 0.3, 2.0, 9.0])):  # fmt: skip
+        one, many = allan(y, 100.0, taus), allan(y, 100.0, taus, threads=threads)
+        for field in ("adev", "lo", "hi", "edf"):
+            np.testing.assert_array_equal(getattr(many, field), getattr(one, field))
+    assert (threading.active_count(), start_method()) == before  # a fork pool still forks
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_threads_must_be_a_positive_integer(threads):
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        allan(_signal(n=100), 100.0, threads=threads)

@@ -211,6 +211,30 @@ def _avar_sums(
     return out
 
 
+def _sums_in_threads(
+    x: NDArray[np.float64], factors: NDArray[np.int64], threads: int
+) -> NDArray[np.float64]:
+    """:func:`_avar_sums` split over ``threads`` Python threads (the kernel releases the GIL).
+
+    Each job is one column and a contiguous run of factors; every factor's sum is computed
+    whole by one job exactly as in one call, so the result is the same to the bit. The
+    threads are joined before returning, so a later ``fork`` (``ahrskit.parallel``) sees no
+    other thread.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    k = x.shape[0]
+    per_column = min(factors.size, -(-threads // k))  # ceil: enough jobs for the threads
+    runs = [r for r in np.array_split(np.arange(factors.size), per_column) if r.size]
+    jobs = [(c, run) for c in range(k) for run in runs]
+    out = np.empty((factors.size, k))
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        parts = pool.map(lambda job: _avar_sums(x[job[0] : job[0] + 1], factors[job[1]]), jobs)
+        for (c, run), part in zip(jobs, parts, strict=True):
+            out[run, c] = part[:, 0]
+    return out
+
+
 def edf(n_points: int, factors: ArrayLike, slope: ArrayLike) -> NDArray[np.float64]:
     """Equivalent degrees of freedom of the overlapping Allan variance (module docstring).
 
@@ -252,6 +276,7 @@ def allan(
     *,
     confidence: float = 0.683,
     slope: float | None = None,
+    threads: int = 1,
 ) -> AllanResult:
     """Overlapping Allan deviation of ``signal`` with confidence intervals.
 
@@ -268,6 +293,8 @@ def allan(
         Two-sided confidence level of the bounds (default 0.683, i.e. ±1 σ).
     slope : float, optional
         Noise type for the degrees of freedom (−½, 0, +½) at every τ; default: the local slope.
+    threads : int
+        Threads computing the sums (default 1); the result does not depend on it.
 
     Returns
     -------
@@ -284,6 +311,8 @@ def allan(
         raise ValueError(f"signal has {bad} non-finite values; drop or interpolate them first")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1); got {confidence!r}")
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+        raise ValueError(f"threads must be a positive integer; got {threads!r}")
     column = y.ndim == 1
     y2 = y.reshape(y.shape[0], -1)
     n = y2.shape[0]
@@ -291,7 +320,8 @@ def allan(
     # removing the mean leaves σ unchanged and keeps the cumulative sum small
     x = _integrate(y2, rate_hz)
     tau = factors / rate_hz
-    adev = np.sqrt(_avar_sums(x, factors) / (2.0 * tau[:, None] ** 2))
+    sums = _avar_sums(x, factors) if threads == 1 else _sums_in_threads(x, factors, threads)
+    adev = np.sqrt(sums / (2.0 * tau[:, None] ** 2))
     slopes = local_slope(tau, adev) if slope is None else np.full(adev.shape, float(slope))
     nu = np.stack([edf(n + 1, factors, slopes[:, c]) for c in range(adev.shape[1])], axis=1)
     lo = adev * np.sqrt(nu / chi2.ppf(0.5 + confidence / 2.0, nu))
