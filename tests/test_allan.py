@@ -79,3 +79,47 @@ def test_octave_factors_stop_at_half_the_samples():
 def test_bad_input_is_a_clear_value_error(signal, kwargs, match):
     with pytest.raises(ValueError, match=match):
         allan(signal, 10.0, **kwargs)
+
+
+def _sums_in_order(x, factors):
+    """The Allan sums of allan.py's docstring, each added term by term in order of i."""
+    out = np.zeros((len(factors), x.shape[0]))
+    for c, row in enumerate(x.tolist()):
+        for j, m in enumerate(int(f) for f in factors):
+            acc = 0.0
+            for i in range(len(row) - 2 * m):
+                d = row[i + 2 * m] - 2.0 * row[i + m] + row[i]
+                acc += d * d
+            out[j, c] = acc / (len(row) - 2 * m)
+    return out
+
+
+@pytest.mark.parametrize("block", [1, 7, 64, 2048])
+def test_single_pass_sums_are_the_term_by_term_sums_bit_for_bit(block):
+    from ahrskit.calibration.allan import _avar_sums, _integrate
+
+    x = _integrate(np.column_stack([_signal(n=1500, seed=4), _signal(n=1500, seed=5)]), 100.0)
+    for factors in (octave_factors(1500), np.array([1, 3, 5, 7, 50, 365, 700, 749])):
+        expected = _sums_in_order(x, factors)
+        np.testing.assert_array_equal(_avar_sums(x, factors, block), expected)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threads_give_the_same_bits_and_leave_no_thread_behind(threads):
+    import threading
+
+    from ahrskit.parallel.pool import start_method
+
+    before = (threading.active_count(), start_method())
+    for y, taus in ((_signal(), None), (np.column_stack([_signal(seed=s) for s in (6, 7, 8)]),
+                                        [0.01, 0.05, 0.3, 2.0, 9.0])):  # fmt: skip
+        one, many = allan(y, 100.0, taus), allan(y, 100.0, taus, threads=threads)
+        for field in ("adev", "lo", "hi", "edf"):
+            np.testing.assert_array_equal(getattr(many, field), getattr(one, field))
+    assert (threading.active_count(), start_method()) == before  # a fork pool still forks
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_threads_must_be_a_positive_integer(threads):
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        allan(_signal(n=100), 100.0, threads=threads)

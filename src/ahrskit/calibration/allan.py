@@ -9,8 +9,8 @@ for an averaging time :math:`τ = m τ_0`,
     σ^2(τ) = \frac{1}{2 τ^2 (N_x - 2m)} \sum_{i=0}^{N_x - 2m - 1}
              \left(x_{i+2m} - 2 x_{i+m} + x_i\right)^2
 
-(IEEE Std 952-1997 annex C; the estimator of ``allantools.oadev``). One pass per τ over the
-cumulative sum: linear in :math:`N` for each τ.
+(IEEE Std 952-1997 annex C; the estimator of ``allantools.oadev``). One pass over the
+cumulative sum for all τ (block by block of samples): linear in :math:`N` for each τ.
 
 Confidence intervals: :math:`\hat σ^2\,ν/σ^2 \sim χ^2_ν`, so the interval at ``confidence``
 :math:`c` is :math:`[\hat σ \sqrt{ν/χ^2_{ν,(1+c)/2}},\ \hat σ \sqrt{ν/χ^2_{ν,(1-c)/2}}]`
@@ -122,21 +122,116 @@ def _integrate(y: NDArray[np.float64], rate_hz: float) -> NDArray[np.float64]:
     return x
 
 
+#: Samples per block of :func:`_avar_sums`: the block's stretches of ``x`` at every offset
+#: (0, m, 2m for each factor) stay in the core's cache while all factors walk through it.
+BLOCK = 2048
+
+
+@njit(inline="always")
+def _chain(row: NDArray[np.float64], m: int, acc: float, lo: int, hi: int) -> float:
+    """``acc`` plus Σ_{lo ≤ i < hi} (x[i+2m] − 2 x[i+m] + x[i])², summed in order of i."""
+    ahead, middle = row[2 * m :], row[m:]
+    for i in range(np.uint64(lo), np.uint64(hi)):  # unsigned: no negative-index wrap test
+        d = ahead[i] - 2.0 * middle[i] + row[i]
+        acc += d * d
+    return acc
+
+
+@njit(inline="always")
+def _chain_to(
+    row: NDArray[np.float64],
+    factors: NDArray[np.int64],
+    acc: NDArray[np.float64],
+    j: int,
+    lo: int,
+    end: int,
+    count: NDArray[np.int64],
+) -> None:
+    """``acc[j]`` continued from i = ``lo`` to the end of the block or of its terms."""
+    acc[j] = _chain(row, factors[j], acc[j], lo, max(lo, min(end, count[j])))
+
+
 @njit
-def _avar_sums(x: NDArray[np.float64], factors: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Mean of (x[i+2m] − 2 x[i+m] + x[i])² per m (T, k), for each row of ``x`` (k, N_x)."""
+def _chain4(
+    row: NDArray[np.float64],
+    factors: NDArray[np.int64],
+    acc: NDArray[np.float64],
+    g: int,
+    lo: int,
+    hi: int,
+) -> None:
+    """:func:`_chain` for factors g..g+3 at once (four independent sums in registers)."""
+    m0, m1, m2, m3 = factors[g], factors[g + 1], factors[g + 2], factors[g + 3]
+    p0, q0, p1, q1 = row[m0:], row[2 * m0 :], row[m1:], row[2 * m1 :]
+    p2, q2, p3, q3 = row[m2:], row[2 * m2 :], row[m3:], row[2 * m3 :]
+    a0, a1, a2, a3 = acc[g], acc[g + 1], acc[g + 2], acc[g + 3]
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        x0 = row[i]
+        d0 = q0[i] - 2.0 * p0[i] + x0
+        d1 = q1[i] - 2.0 * p1[i] + x0
+        d2 = q2[i] - 2.0 * p2[i] + x0
+        d3 = q3[i] - 2.0 * p3[i] + x0
+        a0 += d0 * d0
+        a1 += d1 * d1
+        a2 += d2 * d2
+        a3 += d3 * d3
+    acc[g], acc[g + 1], acc[g + 2], acc[g + 3] = a0, a1, a2, a3
+
+
+@njit
+def _avar_sums(
+    x: NDArray[np.float64], factors: NDArray[np.int64], block: int = BLOCK
+) -> NDArray[np.float64]:
+    """Mean of (x[i+2m] − 2 x[i+m] + x[i])² per m (T, k), for each row of ``x`` (k, N_x).
+
+    One pass over ``x`` for all factors: block by block of i, every factor's sum continues
+    through the block, four factors at a time. Each sum still adds its terms in order of i,
+    so the result does not depend on ``block``.
+    """
     k, n = x.shape
-    out = np.zeros((factors.size, k))
+    t = factors.size
+    count = n - 2 * factors
+    out = np.zeros((t, k))
     for c in range(k):
         row = x[c]
-        for j in range(factors.size):
-            m = factors[j]
-            count = n - 2 * m
-            acc = 0.0
-            for i in range(count):
-                d = row[i + 2 * m] - 2.0 * row[i + m] + row[i]
-                acc += d * d
-            out[j, c] = acc / count
+        acc = np.zeros(t)
+        for start in range(0, count.max(), block):
+            end = start + block
+            g = 0
+            while g + 4 <= t:
+                shared = max(start, min(end, count[g : g + 4].min()))
+                _chain4(row, factors, acc, g, start, shared)
+                for j in range(g, g + 4):  # the group's longer sums finish the block alone
+                    _chain_to(row, factors, acc, j, shared, end, count)
+                g += 4
+            for j in range(g, t):
+                _chain_to(row, factors, acc, j, start, end, count)
+        for j in range(t):
+            out[j, c] = acc[j] / count[j]
+    return out
+
+
+def _sums_in_threads(
+    x: NDArray[np.float64], factors: NDArray[np.int64], threads: int
+) -> NDArray[np.float64]:
+    """:func:`_avar_sums` split over ``threads`` Python threads (the kernel releases the GIL).
+
+    Each job is one column and a contiguous run of factors; every factor's sum is computed
+    whole by one job exactly as in one call, so the result is the same to the bit. The
+    threads are joined before returning, so a later ``fork`` (``ahrskit.parallel``) sees no
+    other thread.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    k = x.shape[0]
+    per_column = min(factors.size, -(-threads // k))  # ceil: enough jobs for the threads
+    runs = [r for r in np.array_split(np.arange(factors.size), per_column) if r.size]
+    jobs = [(c, run) for c in range(k) for run in runs]
+    out = np.empty((factors.size, k))
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        parts = pool.map(lambda job: _avar_sums(x[job[0] : job[0] + 1], factors[job[1]]), jobs)
+        for (c, run), part in zip(jobs, parts, strict=True):
+            out[run, c] = part[:, 0]
     return out
 
 
@@ -181,6 +276,7 @@ def allan(
     *,
     confidence: float = 0.683,
     slope: float | None = None,
+    threads: int = 1,
 ) -> AllanResult:
     """Overlapping Allan deviation of ``signal`` with confidence intervals.
 
@@ -197,6 +293,8 @@ def allan(
         Two-sided confidence level of the bounds (default 0.683, i.e. ±1 σ).
     slope : float, optional
         Noise type for the degrees of freedom (−½, 0, +½) at every τ; default: the local slope.
+    threads : int
+        Threads computing the sums (default 1); the result does not depend on it.
 
     Returns
     -------
@@ -213,6 +311,8 @@ def allan(
         raise ValueError(f"signal has {bad} non-finite values; drop or interpolate them first")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1); got {confidence!r}")
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+        raise ValueError(f"threads must be a positive integer; got {threads!r}")
     column = y.ndim == 1
     y2 = y.reshape(y.shape[0], -1)
     n = y2.shape[0]
@@ -220,7 +320,8 @@ def allan(
     # removing the mean leaves σ unchanged and keeps the cumulative sum small
     x = _integrate(y2, rate_hz)
     tau = factors / rate_hz
-    adev = np.sqrt(_avar_sums(x, factors) / (2.0 * tau[:, None] ** 2))
+    sums = _avar_sums(x, factors) if threads == 1 else _sums_in_threads(x, factors, threads)
+    adev = np.sqrt(sums / (2.0 * tau[:, None] ** 2))
     slopes = local_slope(tau, adev) if slope is None else np.full(adev.shape, float(slope))
     nu = np.stack([edf(n + 1, factors, slopes[:, c]) for c in range(adev.shape[1])], axis=1)
     lo = adev * np.sqrt(nu / chi2.ppf(0.5 + confidence / 2.0, nu))
