@@ -8,13 +8,18 @@ selenium, ``chromium`` and ``chromium-driver``; see docs/view.md). The simulated
   cost of :func:`ahrskit.view.publish.publish_block` per sample;
 * **100 Hz and 1 kHz, page fed / unfed** — a page is open in the browser, and the stream
   feeds it or (unfed) runs into another feed: the same load on the machine, nothing for the
-  page. For each: the loop's sample rate and CPU, the page's frame rate
-  (``window.ahrskitView.frameTimes()``), its work per frame, the messages it received and
-  the last sample it showed. "Unchanged" compares fed with unfed at the same input rate;
-  runs alternate, R rounds, medians printed;
+  page. Each round runs a fed and an unfed page back to back at each rate (the order
+  alternates between rounds), so the machine's load (other users) is nearly the same for
+  both; the figure is the median over rounds of each pair's ratio fed/unfed frame rate.
+  Per run: the loop's sample rate, the page's frame rate
+  (``window.ahrskitView.frameTimes()``), the browser's CPU per frame (all Chromium processes,
+  GPU process with SwiftShader included; from psutil), the page's own work per frame by part
+  (``window.ahrskitView.profile()``, Performance API), its messages and the last sample shown;
 * **latency** (100 Hz, fed) — from a block's arrival on the host (``time.time()`` when the
   loop hands it over) to the end of the animation frame that shows it (the page's
   ``performance.timeOrigin + performance.now()``; same machine, same clock). Target < 50 ms.
+
+The load average (1 min) is printed with each pair: the machine is shared.
 """
 
 from __future__ import annotations
@@ -35,6 +40,8 @@ from ahrskit.devices.session import open_simulated_session, simulated_config
 from ahrskit.devices.simulator import simulated_counts
 from ahrskit.view import LiveFeed, ViewServer
 from ahrskit.view.publish import publish_block
+
+PARTS = ("message", "plot", "text", "render")
 
 
 def stream(feed: LiveFeed | None, rate_hz: int, seconds: float) -> dict[str, float]:
@@ -62,6 +69,23 @@ def stream(feed: LiveFeed | None, rate_hz: int, seconds: float) -> dict[str, flo
             "publish_us_per_sample": 1e6 * publish_s / max(n, 1)}
 
 
+def browser_cpu_s(browser) -> float:
+    """CPU seconds (user + system) used so far by the driver's Chromium processes (NaN
+    without psutil)."""
+    try:
+        import psutil
+    except ImportError:
+        return float("nan")
+    total = 0.0
+    for proc in psutil.Process(browser.service.process.pid).children(recursive=True):
+        try:
+            cpu = proc.cpu_times()
+            total += cpu.user + cpu.system
+        except psutil.Error:  # a helper process that ended meanwhile
+            pass
+    return total
+
+
 def frame_rate(browser, since_ms: float) -> float:
     t = [v for v in browser.execute_script("return window.ahrskitView.frameTimes()")
          if v >= since_ms]
@@ -73,42 +97,76 @@ def with_page(browser, rate_hz: int, seconds: float, connected: bool) -> dict[st
     runs into another feed: the same load on the machine, nothing for the page)."""
     from tests._browser import wait_for
 
+    view = "window.ahrskitView"
     with ViewServer("live", port=0) as server:
         browser.get(server.url)
-        wait_for(lambda: browser.execute_script("return window.ahrskitView.ready"))
+        wait_for(lambda: browser.execute_script(f"return {view}.ready"))
         time.sleep(1.0)
-        view = "window.ahrskitView"
+        browser.execute_script(f"{view}.resetProfile()")
         start_ms, cpu0, wall0 = time.time() * 1e3, time.process_time(), time.monotonic()
+        bcpu0 = browser_cpu_s(browser)
         got = stream(server.feed if connected else LiveFeed(), rate_hz, seconds)
-        got["cpu"] = (time.process_time() - cpu0) / (time.monotonic() - wall0)
+        wall = time.monotonic() - wall0
+        got["browser_cpu"] = (browser_cpu_s(browser) - bcpu0) / wall
+        got["cpu"] = (time.process_time() - cpu0) / wall
         got["fps"] = frame_rate(browser, start_ms)
         got["messages"] = browser.execute_script(f"return {view}.messages()")
         got["shown"] = browser.execute_script(f"return {view}.lastSampleIndex()") + 1
         got["cost_ms"] = float(np.median(browser.execute_script(f"return {view}.frameCosts()")))
+        prof = browser.execute_script(f"return {view}.profile()")
+        frames = max(prof["renders"], 1)
+        got["parts_ms"] = {p: prof[p] / frames for p in PARTS}  # per frame
         got["latency_ms"] = [v for _, v in browser.execute_script(f"return {view}.latencies()")]
+    got["browser_ms_per_frame"] = 1e3 * got["browser_cpu"] / max(got["fps"], 1e-9)
     return got
 
 
 def report(rate_hz: int, connected: bool, got: dict) -> None:
-    fed = "page fed   " if connected else "page unfed "
-    print(f"{rate_hz:4d} Hz, {fed}: loop {got['rate_hz']:6.1f} samples/s, dropped "
-          f"{got['dropped']}, python {100 * got['cpu']:3.0f} % CPU; page {got['fps']:5.1f} "
-          f"frames/s, {got['cost_ms']:.1f} ms work/frame, {got['messages']} messages, "
-          f"last sample shown {got['shown']}/{got['samples']}")
+    fed = "fed  " if connected else "unfed"
+    parts = ", ".join(f"{p} {v:.2f}" for p, v in got["parts_ms"].items())
+    print(f"{rate_hz:4d} Hz {fed}: loop {got['rate_hz']:6.1f}/s (dropped {got['dropped']}, "
+          f"python {100 * got['cpu']:3.0f} %); page {got['fps']:5.1f} frames/s, browser "
+          f"{100 * got['browser_cpu']:3.0f} % CPU = {got['browser_ms_per_frame']:5.1f} ms/frame;"
+          f" page work/frame (ms) {parts}; {got['messages']} messages, shown "
+          f"{got['shown']}/{got['samples']}", flush=True)
+
+
+def load_average() -> str:
+    return "load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
+
+
+def summary(runs: dict, ratios: dict, rates) -> None:
+    med = lambda key, field: float(np.median([g[field] for g in runs[key]]))  # noqa: E731
+    for rate_hz in rates:
+        r = np.array(ratios[rate_hz])
+        fed, unfed = (rate_hz, True), (rate_hz, False)
+        print(f"{rate_hz:4d} Hz: frame rate fed {med(fed, 'fps'):.1f}, unfed "
+              f"{med(unfed, 'fps'):.1f} frames/s (medians); ratio fed/unfed of back-to-back "
+              f"pairs: median {np.median(r):.2f} (range {r.min():.2f}-{r.max():.2f}, {r.size} "
+              f"pairs); browser CPU fed {med(fed, 'browser_ms_per_frame'):.1f}, unfed "
+              f"{med(unfed, 'browser_ms_per_frame'):.1f} ms/frame; loop fed "
+              f"{med(fed, 'rate_hz'):.1f}, unfed {med(unfed, 'rate_hz'):.1f} samples/s")
+    lat = np.concatenate([g["latency_ms"] for g in runs[100, True]])
+    if lat.size:
+        print(f"latency at 100 Hz, arrival -> frame: median {np.median(lat):.1f} ms, 95 % "
+              f"{np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms over {lat.size} frames "
+              "(target < 50 ms)")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=6.0, help="length of each run (s)")
-    parser.add_argument("--rounds", type=int, default=2, help="runs at each rate, alternated")
+    parser.add_argument("--seconds", type=float, default=5.0, help="length of each run (s)")
+    parser.add_argument("--rounds", type=int, default=4, help="fed/unfed pairs at each rate")
     args = parser.parse_args()
     from tests._browser import open_browser
 
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+    rates = (100, 1000)
+    print(f"machine: {os.cpu_count()} cores, {load_average()}")
     alone = stream(LiveFeed(), 1000, args.seconds)
-    print(f"1 kHz, no page:   loop {alone['rate_hz']:7.1f} samples/s, dropped "
+    print(f"1 kHz, no page: loop {alone['rate_hz']:7.1f} samples/s, dropped "
           f"{alone['dropped']}, publish_block {alone['publish_us_per_sample']:.2f} µs/sample")
     runs: dict[tuple[int, bool], list] = {}
+    ratios: dict[int, list[float]] = {r: [] for r in rates}
     with tempfile.TemporaryDirectory() as profile:
         try:
             browser = open_browser(Path(profile))
@@ -116,23 +174,19 @@ def main() -> int:
             print(f"no browser: {exc}")
             return 1
         try:
-            for _ in range(args.rounds):
-                for rate_hz in (100, 1000):
-                    for connected in (False, True):
-                        got = with_page(browser, rate_hz, args.seconds, connected)
-                        runs.setdefault((rate_hz, connected), []).append(got)
-                        report(rate_hz, connected, got)
+            for k in range(args.rounds):
+                for rate_hz in rates:
+                    print(f"round {k + 1}, {rate_hz} Hz, {load_average()}")
+                    pair = {}
+                    for connected in ((False, True) if k % 2 == 0 else (True, False)):
+                        pair[connected] = with_page(browser, rate_hz, args.seconds, connected)
+                        runs.setdefault((rate_hz, connected), []).append(pair[connected])
+                        report(rate_hz, connected, pair[connected])
+                    ratios[rate_hz].append(pair[True]["fps"] / max(pair[False]["fps"], 1e-9))
         finally:
             browser.quit()
-    fps = {key: float(np.median([g["fps"] for g in v])) for key, v in runs.items()}
-    for rate_hz in (100, 1000):
-        print(f"median frame rate at {rate_hz:4d} Hz: fed {fps[rate_hz, True]:.1f}, unfed "
-              f"{fps[rate_hz, False]:.1f} frames/s (ratio "
-              f"{fps[rate_hz, True] / fps[rate_hz, False]:.2f})")
-    lat = np.concatenate([g["latency_ms"] for g in runs[100, True]])
-    print(f"latency at 100 Hz, arrival -> frame: median {np.median(lat):.1f} ms, 95 % "
-          f"{np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms over {lat.size} frames "
-          f"(target < 50 ms); load average now {os.getloadavg()[0]:.1f}")
+    summary(runs, ratios, rates)
+    print(f"at the end: {load_average()}")
     return 0
 
 

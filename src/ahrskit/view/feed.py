@@ -4,8 +4,10 @@ The writer never waits: :meth:`LiveFeed.push` stores each sample in a fixed ring
 per sample, overwritten after ``capacity`` samples) and bumps a counter; there is no lock.
 The reader (:class:`FeedCursor`, one per open page) takes what arrived since its last look,
 checks each slot's own index (a slot overwritten meanwhile is skipped, and counted), and
-decimates it to the plot rate. One message per look, so a 1 kHz stream costs the page
-only its display rate.
+decimates it to the plot rate. One message per look (the server looks at most about once a
+display frame), so a 1 kHz stream costs the page only its display rate. A message is small:
+the newest state, the plot rows since the last message as quaternions (the page computes
+the angles), and the flags and counters only when they changed.
 """
 
 from __future__ import annotations
@@ -16,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from ahrskit.view.frames import display_angles_deg
-
 __all__ = ["PLOT_HZ", "FeedCursor", "LiveFeed", "stream_flags"]
 
 #: Rows of the scrolling plots per second of sample time (samples between are skipped).
 PLOT_HZ = 100.0
+#: Decimals of a plot row's time (s) and quaternion (enough for a pixel: 1e-6 rad).
+PLOT_T_DIGITS, PLOT_Q_DIGITS = 4, 6
 #: Seconds between two coverage figures sent to a page (each costs ~1 ms per 4000 points).
 COVERAGE_PERIOD_S = 0.25
 #: Samples the ring holds (8 s at 1 kHz): a page more than this behind skips the rest.
@@ -82,16 +84,28 @@ class FeedCursor:
         self.last_plot_t = -math.inf
         self.skipped = 0
         self.last_coverage = -math.inf
+        self.sent: dict[str, Any] = {}  # the flags and counters the page has
 
     def next_message(self) -> dict[str, Any] | None:
-        """What arrived since the last message (None when nothing did)."""
+        """What arrived since the last message (None when nothing did).
+
+        Keys: ``state`` (the newest sample: ``i``, ``t`` s, ``q`` exact ``[w, x, y, z]``,
+        ``arrival_ms``), ``plot`` (rows ``[t_s, w, x, y, z]``, at most ``plot_hz`` per
+        second of sample time), ``skipped``; ``flags`` and ``counters`` when they changed;
+        ``points``, ``point_total`` and (every ``COVERAGE_PERIOD_S``) ``coverage`` when
+        magnetometer points arrived.
+        """
         samples, lost = self.feed.since(self.next_index)
         points = self.feed.points[self.next_point:]
         if not samples and not points:
             return None
         self.skipped += lost
         self.next_point += len(points)
-        msg: dict[str, Any] = {"flags": self.feed.flags, "counters": self.feed.counters}
+        msg: dict[str, Any] = {}
+        for key in ("flags", "counters"):
+            value = getattr(self.feed, key)
+            if value != self.sent.get(key):
+                msg[key] = self.sent[key] = value
         if points:
             msg["points"] = points
             msg["point_total"] = self.next_point
@@ -109,25 +123,16 @@ class FeedCursor:
     @staticmethod
     def _state(sample) -> dict[str, Any]:
         index, t, q, arrival = sample
-        q = [float(v) for v in q]
-        return {
-            "i": index,
-            "t": float(t),
-            "q": q,
-            "angles_deg": [round(float(a), 3) for a in display_angles_deg(q)],
-            "arrival_ms": arrival * 1e3,
-        }
+        return {"i": index, "t": float(t), "q": [float(v) for v in q], "arrival_ms": arrival * 1e3}
 
     def _plot_rows(self, samples) -> list[list[float]]:
-        keep = []
-        for sample in samples:
-            if sample[1] - self.last_plot_t >= self.plot_period_s * 0.999:
-                keep.append(sample)
-                self.last_plot_t = sample[1]
-        if not keep:
-            return []
-        angles = display_angles_deg(np.array([s[2] for s in keep], dtype=np.float64))
-        return [[float(s[1]), *np.round(a, 3).tolist()] for s, a in zip(keep, angles, strict=True)]
+        rows = []
+        for _, t, q, _ in samples:
+            if t - self.last_plot_t >= self.plot_period_s * 0.999:
+                self.last_plot_t = t
+                rows.append([round(float(t), PLOT_T_DIGITS),
+                             *(round(float(v), PLOT_Q_DIGITS) for v in q)])
+        return rows
 
 
 def mag_coverage(points_ut) -> float:

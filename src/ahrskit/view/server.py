@@ -25,8 +25,9 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 #: The server looks for new samples this often, s (bounds the latency it adds).
 POLL_S = 0.004
-#: Fewest seconds between two messages to one page (at most 100 messages/s).
-MIN_MESSAGE_GAP_S = 0.008
+#: Fewest seconds between two messages to one page: about one per display frame (60 Hz),
+#: each with everything since the last one.
+MIN_MESSAGE_GAP_S = 1.0 / 60.0
 #: A comment line keeps an idle event stream open this often, s.
 KEEPALIVE_S = 1.0
 
@@ -173,7 +174,7 @@ class _Handler(BaseHTTPRequestHandler):
                 ended = view.feed.ended or view.stopping.is_set()  # read before the feed
                 now = time.monotonic()
                 if now - last_sent < MIN_MESSAGE_GAP_S:
-                    time.sleep(POLL_S)
+                    time.sleep(last_sent + MIN_MESSAGE_GAP_S - now)
                     continue
                 msg = cursor.next_message()
                 if msg is not None:

@@ -1,21 +1,37 @@
 // The ahrskit view page: live stream (Server-Sent Events), magnetometer calibration sphere,
 // or replay of an estimate. window.ahrskitView is a small API for tests and benchmarks.
+import { anglesDeg } from "./angles.js";
 import { Plot } from "./plot.js";
-import { buildScene, enuToThree, sensorAxisEnu, threeToEnu } from "./scene.js";
+import { buildScene, sensorAxisEnu, setEnuQuat, threeToEnu } from "./scene.js";
 
 const $ = (id) => document.getElementById(id);
 const S = buildScene($("scene"));
 const RING = 2000;  // frame times and latencies kept for the API
-const PLOT_PERIOD_MS = 33;  // the plots are redrawn at most ~30 times a second
+const PLOT_PERIOD_MS = 33;  // the plots are drawn at most ~30 times a second
+const TEXT_PERIOD_MS = 250;  // the numbers, flags and counters at most 4 times a second
 const frames = [], latencies = [], history = [], costs = [];
+// ms of the page's own work by part, and how many times each ran (Performance API clock)
+const profile = { message: 0, messages: 0, plot: 0, plots: 0, text: 0, texts: 0, render: 0,
+  renders: 0 };
+function timed(part, fn) {
+  const t0 = performance.now();
+  fn();
+  profile[part] += performance.now() - t0;
+  profile[`${part}s`]++;
+}
 let shown = { i: -1, q: null, ref: null };  // what the model shows
 let pending = null;                          // newest state not yet on screen
 let pointCount = 0, coverage = null, received = 0, messages = 0;
 const points = [];                           // raw magnetometer samples, µT
 let replay = null;
 
-const keep = (ring, v) => { ring.push(v); if (ring.length > RING) ring.splice(0, ring.length - RING); };
+const keep = (ring, v) => { ring.push(v); if (ring.length > 2 * RING) ring.splice(0, RING); };
+const last = (ring) => ring.slice(-RING);
 const fmt = (v, d = 2) => (v === null || v === undefined ? "–" : Number(v).toFixed(d));
+// DOM text and markup are written only when they change (a write costs style and layout)
+const setText = (el, text) => { if (el.textContent !== text) el.textContent = text; };
+const setHtml = (el, html) => { if (el.ahrskitHtml !== html) { el.ahrskitHtml = html; el.innerHTML = html; } };
+const scratch = new Float64Array(4);
 
 const anglesPlot = new Plot($("plot-angles"), { names: ["roll", "pitch", "yaw"],
   colors: ["#d32f2f", "#388e3c", "#1976d2"], yMin: -180, yMax: 180 });
@@ -23,9 +39,8 @@ const headingPlot = new Plot($("plot-heading"), { names: ["heading"],
   colors: ["#6a1b9a"], yMin: 0, yMax: 360 });
 let errorPlot = null;
 
-function showAngles(a) {
-  ["roll", "pitch", "yaw", "heading"].forEach((k, j) => { $(k).textContent = fmt(a[j]); });
-}
+const angleCells = ["roll", "pitch", "yaw", "heading"].map((k) => $(k));
+function showAngles(a) { angleCells.forEach((el, j) => setText(el, fmt(a[j]))); }
 
 function showFlags(flags) {
   const chips = [["rest", "rest", ""], ["mag_used", "mag used", ""],
@@ -35,31 +50,37 @@ function showFlags(flags) {
   if (flags.gyr_bias_deg_s) {
     html += `<p class="note">gyro bias (°/s): ${flags.gyr_bias_deg_s.map((v) => fmt(v, 3)).join(", ")}</p>`;
   }
-  $("flags").innerHTML = html || '<p class="note">none reported</p>';
+  setHtml($("flags"), html || '<p class="note">none reported</p>');
 }
 
+// the table is rebuilt when its rows change; otherwise only the values that changed
 function showCounters(rows) {
-  $("counters").innerHTML = rows.map(([k, v]) => `<tr><th>${k}</th><td>${v}</td></tr>`).join("");
+  const table = $("counters");
+  setHtml(table, rows.map(([k]) => `<tr><th>${k}</th><td></td></tr>`).join(""));
+  const cells = table.querySelectorAll("td");
+  rows.forEach(([, v], j) => setText(cells[j], String(v)));
 }
 
 function setModel(q, ref) {
-  S.main.quaternion.copy(enuToThree(q));
+  setEnuQuat(S.main, q);
   S.ref.visible = Boolean(ref && ref[0] !== null);
-  if (S.ref.visible) S.ref.quaternion.copy(enuToThree(ref));
+  if (S.ref.visible) setEnuQuat(S.ref, ref);
 }
 
 // -- live and calibrate ------------------------------------------------------------------
 let lastText = 0, counters = {}, flags = {};
-function onMessage(ev) {
+function onMessage(ev) { timed("message", () => handleMessage(ev)); }
+function handleMessage(ev) {
   const msg = JSON.parse(ev.data);
   messages++;
   if (msg.ended) { $("status").textContent = "stream ended"; source.close(); return; }
   counters = msg.counters || counters;
   flags = msg.flags || flags;
   if (msg.state) { pending = msg.state; received = msg.state.i + 1; }
-  for (const row of msg.plot || []) {
-    anglesPlot.push([row[0], row[1], row[2], row[3]]);
-    headingPlot.push([row[0], row[4]]);
+  for (const row of msg.plot || []) {  // [t, w, x, y, z]
+    anglesDeg(row, scratch, 1);
+    anglesPlot.push(row[0], scratch);
+    headingPlot.push(row[0], scratch, 3);
   }
   if (msg.points) addPoints(msg.points, msg.coverage);
 }
@@ -84,9 +105,9 @@ function addPoints(rows, cov) {
 }
 
 function liveText(now) {
-  if (now - lastText < 100) return;
+  if (now - lastText < TEXT_PERIOD_MS) return;
   lastText = now;
-  if (shown.q) showAngles(shown.angles);
+  if (shown.q) showAngles(shown.angles || anglesDeg(shown.q, scratch));
   showFlags(flags);
   const rows = [["rate (Hz)", fmt(counters.rate_hz, 1)], ["received", counters.received ?? "–"],
     ["dropped", counters.dropped ?? "–"], ["CRC errors", counters.crc_errors ?? "–"],
@@ -178,12 +199,12 @@ function frame(now) {
     pending = null;
     keep(history, [shown.i, threeToEnu(S.main.quaternion)]);
   }
-  if (!replay) liveText(now);
+  if (!replay) timed("text", () => liveText(now));
   if (now - lastPlot >= PLOT_PERIOD_MS) {
     lastPlot = now;
-    for (const p of [anglesPlot, headingPlot, errorPlot]) if (p) p.draw();
+    timed("plot", () => { for (const p of [anglesPlot, headingPlot, errorPlot]) if (p) p.draw(); });
   }
-  S.render();
+  timed("render", () => S.render());
   const end = performance.now(), wall = performance.timeOrigin + end;
   keep(frames, wall);
   keep(costs, end - begin);
@@ -205,10 +226,13 @@ window.ahrskitView = {
   pointCount: () => pointCount,
   messages: () => messages,                                 // event-stream messages received
   coverage: () => coverage,
-  frameTimes: () => frames.slice(),
-  frameCosts: () => costs.slice(),                          // ms of work in each frame
-  history: () => history.slice(),                           // [sample index, model quat] per frame
-  latencies: () => latencies.slice(),
+  shownAnglesDeg: () => Array.from(shown.angles || anglesDeg(shown.q, new Float64Array(4))),
+  frameTimes: () => last(frames),
+  frameCosts: () => last(costs),                            // ms of work in each frame
+  profile: () => ({ ...profile }),                          // ms of work by part, and counts
+  resetProfile: () => { for (const k of Object.keys(profile)) profile[k] = 0; },
+  history: () => last(history),                             // [sample index, model quat] per frame
+  latencies: () => last(latencies),
   errorPlotShown: () => errorPlot !== null && !$("plot-error").hidden,
   replayLength: () => (replay ? replay.t.length : 0),
   seek: (k) => seek(k), play: () => start(), pause: () => pause(),

@@ -1,42 +1,57 @@
 // A light canvas line plot: a scrolling window of the last seconds (live), or a whole
-// series with a cursor (replay). Values are plain numbers; null leaves a gap.
+// series with a cursor (replay). null or NaN leaves a gap; a jump of more than half the range
+// (an angle wrapping) lifts the pen.
+//
+// Live, the plot is drawn incrementally: each draw shifts the data area left by the whole
+// pixels the newest row advanced and draws only the new columns (the rows are kept in a
+// typed-array ring, so nothing is allocated per frame); everything is redrawn only when the
+// canvas is resized. Replay draws the series once into an offscreen canvas and then copies
+// it, with the cursor on top.
+
+const LEFT = 44, RIGHT = 8, TOP = 6, BOTTOM = 16;
+const LABEL_PERIOD_MS = 500;
+const SEAM = 2;  // columns left of the new ones drawn again at each shift  // the time labels of a live plot are redrawn this often
+const BACKGROUND = "#fff", GRID = "#ddd", TEXT = "#777";
 
 export class Plot {
-  constructor(canvas, { names, colors, yMin, yMax, unit = "°", windowS = 10 }) {
+  constructor(canvas, { names, colors, yMin, yMax, unit = "°", windowS = 10, capacity = 2048 }) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    this.ctx = canvas.getContext("2d", { alpha: false });
     this.names = names;
     this.colors = colors;
     this.yMin = yMin;
     this.yMax = yMax;
     this.unit = unit;
     this.windowS = windowS;
-    this.t = [];
-    this.cols = names.map(() => []);
+    this.capacity = capacity;
+    this.width = names.length;
+    this.ring = new Float64Array(capacity * (1 + this.width));  // rows [t, v0, v1, ...]
+    this.head = 0;        // rows pushed so far
+    this.drawn = 0;       // rows drawn so far
+    this.edgeT = 0;       // sample time (s) at the right edge of the data area
+    this.lastLabels = -Infinity;
+    this.full = true;     // redraw everything at the next draw
+    this.series = null;   // replay: { t, cols } and its drawing
     this.cursorT = null;
-    this.scrolling = true;
     this.dirty = true;
+    if (typeof ResizeObserver !== "undefined") {
+      new ResizeObserver(() => { this.full = true; this.dirty = true; }).observe(canvas);
+    }
   }
 
-  // live: add one row [t, v0, v1, ...] and forget rows older than the window
-  push(row) {
-    this.t.push(row[0]);
-    for (let k = 0; k < this.cols.length; k++) this.cols[k].push(row[k + 1]);
-    const cut = row[0] - this.windowS;
-    let drop = 0;
-    while (drop < this.t.length && this.t[drop] < cut) drop++;
-    if (drop > 256 || (drop > 0 && this.t.length > 4096)) {
-      this.t.splice(0, drop);
-      for (const c of this.cols) c.splice(0, drop);
-    }
-    this.dirty = true;
+  // live: add one row at time t (s): this.width numbers of an array-like, from its offset
+  push(t, values, offset = 0) {
+    const w = 1 + this.width, at = (this.head % this.capacity) * w;
+    this.ring[at] = t;
+    for (let k = 0; k < this.width; k++) this.ring[at + 1 + k] = values[offset + k];
+    this.head++;
   }
 
   // replay: the whole series; cols[k][i] is series k at t[i]
   setSeries(t, cols) {
-    this.t = t;
-    this.cols = cols;
-    this.scrolling = false;
+    this.width = cols.length;
+    this.series = { t, cols, image: null };
+    this.full = true;
     this.dirty = true;
   }
 
@@ -45,56 +60,186 @@ export class Plot {
   }
 
   draw() {
-    if (!this.dirty) return;
-    this.dirty = false;
-    const c = this.canvas, ctx = this.ctx;
-    const w = c.clientWidth || 600;
-    if (c.width !== w) c.width = w;
-    const h = c.height, left = 44, right = 8, top = 6, bottom = 16;
-    ctx.clearRect(0, 0, w, h);
-    const n = this.t.length;
-    const t1 = n ? this.t[n - 1] : 0;
-    const t0 = this.scrolling ? t1 - this.windowS : (n ? this.t[0] : 0);
-    const span = Math.max(t1 - t0, 1e-6);
-    const X = (t) => left + ((t - t0) / span) * (w - left - right);
-    const Y = (v) => top + (1 - (v - this.yMin) / (this.yMax - this.yMin)) * (h - top - bottom);
-    ctx.strokeStyle = "#ddd"; ctx.fillStyle = "#777"; ctx.font = "10px sans-serif";
-    ctx.lineWidth = 1;
-    for (let k = 0; k <= 4; k++) {
-      const v = this.yMin + (k / 4) * (this.yMax - this.yMin);
-      ctx.beginPath(); ctx.moveTo(left, Y(v)); ctx.lineTo(w - right, Y(v)); ctx.stroke();
-      ctx.fillText(`${Math.round(v)}${this.unit}`, 2, Y(v) + 3);
+    if (this.full) this.resize();
+    if (this.series) this.drawReplay(); else this.drawLive(performance.now());
+  }
+
+  resize() {
+    const w = this.canvas.clientWidth || 600;
+    if (this.canvas.width !== w) this.canvas.width = w;
+    this.w = w;
+    this.h = this.canvas.height;
+    this.right = w - RIGHT;
+    this.pps = (this.right - LEFT) / this.windowS;  // pixels per second of sample time (live)
+  }
+
+  Y(v) { return TOP + (1 - (v - this.yMin) / (this.yMax - this.yMin)) * (this.h - TOP - BOTTOM); }
+
+  // -- live -------------------------------------------------------------------------------
+  row(i) { return (i % this.capacity) * (1 + this.width); }
+
+  drawLive(now) {
+    const newest = this.head - 1;
+    if (this.full) {
+      this.full = false;
+      this.edgeT = newest >= 0 ? this.ring[this.row(newest)] : 0;
+      this.frame(this.ctx);
+      const first = Math.max(0, this.head - this.capacity);
+      this.segments(this.ctx, first, this.head);
+      this.drawn = this.head;
+      this.labels(now);
+      return;
     }
-    ctx.fillText(`${t0.toFixed(1)} s`, left, h - 3);
-    ctx.fillText(`${t1.toFixed(1)} s`, w - right - 40, h - 3);
-    let start = 0;
-    while (start < n && this.t[start] < t0) start++;
-    const step = Math.max(1, Math.floor((n - start) / (2 * w)));  // ~2 points per pixel
-    for (let k = this.cols.length - 1; k >= 0; k--) {  // the first series on top
-      const col = this.cols[k];
+    if (this.head > this.drawn && this.head - this.drawn < this.capacity) {
+      const dx = Math.floor((this.ring[this.row(newest)] - this.edgeT) * this.pps);
+      if (dx >= this.right - LEFT) { this.full = true; this.drawLive(now); return; }
+      if (dx >= 1) {
+        this.shift(dx);
+        this.drawn = this.head;
+      }
+    } else if (this.head > this.drawn) {
+      this.full = true; this.drawLive(now); return;
+    }
+    if (now - this.lastLabels >= LABEL_PERIOD_MS) this.labels(now);
+  }
+
+  // move the data area dx pixels left, then draw the columns from SEAM pixels before the
+  // old right edge anew (clipped: the lines' antialiased edges meet the kept pixels exactly)
+  shift(dx) {
+    const ctx = this.ctx, h = this.h - BOTTOM, span = this.right - LEFT;
+    ctx.drawImage(this.canvas, LEFT + dx, 0, span - dx, h, LEFT, 0, span - dx, h);
+    this.edgeT += dx / this.pps;
+    const x0 = this.right - dx - SEAM;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(x0, 0, this.w - x0, h);
+    ctx.clip();
+    ctx.fillStyle = BACKGROUND;
+    ctx.fillRect(x0, 0, this.w - x0, h);
+    this.grid(ctx, x0 - 1);
+    // from the last row left of the redrawn columns
+    const tFrom = this.edgeT - (dx + SEAM + 1) / this.pps;
+    let from = this.drawn - 1;
+    while (from > 0 && this.head - from < this.capacity && this.ring[this.row(from)] >= tFrom) from--;
+    this.segments(ctx, Math.max(0, from), this.head);
+    ctx.restore();
+  }
+
+  grid(ctx, x0) {
+    ctx.strokeStyle = GRID;
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    for (let k = 0; k <= 4; k++) {
+      const y = this.Y(this.yMin + (k / 4) * (this.yMax - this.yMin));
+      ctx.moveTo(x0, y); ctx.lineTo(this.right, y);
+    }
+    ctx.stroke();
+  }
+
+  // the lines through rows [from, to) of the ring, the first series on top
+  segments(ctx, from, to) {
+    const w = 1 + this.width, ring = this.ring, half = (this.yMax - this.yMin) / 2;
+    const t0 = this.edgeT - this.windowS;
+    ctx.lineWidth = 1;
+    for (let k = this.width - 1; k >= 0; k--) {
       ctx.strokeStyle = this.colors[k];
       ctx.beginPath();
-      let pen = false, prev = null;
-      for (let i = start; i < n; i += step) {
-        const v = col[i];
-        // a jump of more than half the range (angle wrap) or a gap lifts the pen
-        if (v === null || (prev !== null && Math.abs(v - prev) > (this.yMax - this.yMin) / 2)) {
-          pen = false;
-        }
-        if (v !== null) {
-          if (pen) ctx.lineTo(X(this.t[i]), Y(v)); else ctx.moveTo(X(this.t[i]), Y(v));
+      let pen = false, prev = NaN;
+      for (let i = from; i < to; i++) {
+        const at = (i % this.capacity) * w, t = ring[at], v = ring[at + 1 + k];
+        if (t < t0) continue;
+        if (Number.isNaN(v) || Math.abs(v - prev) > half) pen = false;
+        if (!Number.isNaN(v)) {
+          const x = this.right - (this.edgeT - t) * this.pps, y = this.Y(v);
+          if (pen) ctx.lineTo(x, y); else ctx.moveTo(x, y);
           pen = true;
         }
         prev = v;
       }
       ctx.stroke();
-      ctx.fillStyle = this.colors[k];
-      ctx.fillText(this.names[k], left + 6 + 62 * k, top + 10);
     }
+  }
+
+  labels(now) {
+    this.lastLabels = now;
+    const ctx = this.ctx, h = this.h;
+    ctx.fillStyle = BACKGROUND;
+    ctx.fillRect(LEFT, h - BOTTOM, this.w - LEFT, BOTTOM);
+    const t1 = this.edgeT;
+    this.timeLabels(ctx, t1 - this.windowS, t1);
+  }
+
+  // -- replay -----------------------------------------------------------------------------
+  drawReplay() {
+    if (!this.dirty) return;
+    this.dirty = false;
+    const s = this.series;
+    if (this.full || !s.image) {
+      this.full = false;
+      s.image = document.createElement("canvas");
+      s.image.width = this.w; s.image.height = this.h;
+      const ctx = s.image.getContext("2d", { alpha: false });
+      const n = s.t.length, t0 = n ? s.t[0] : 0, t1 = n ? s.t[n - 1] : 0;
+      this.edgeT = t1;
+      this.pps = (this.right - LEFT) / Math.max(t1 - t0, 1e-6);
+      this.frame(ctx);
+      this.polylines(ctx, s.t, s.cols, t0);
+      this.timeLabels(ctx, t0, t1);
+    }
+    const ctx = this.ctx;
+    ctx.drawImage(s.image, 0, 0);
     if (this.cursorT !== null) {
-      ctx.strokeStyle = "#000";
-      ctx.beginPath(); ctx.moveTo(X(this.cursorT), top); ctx.lineTo(X(this.cursorT), h - bottom);
+      const x = this.right - (this.edgeT - this.cursorT) * this.pps;
+      ctx.strokeStyle = "#000"; ctx.lineWidth = 1;
+      ctx.beginPath(); ctx.moveTo(x, TOP); ctx.lineTo(x, this.h - BOTTOM); ctx.stroke();
+    }
+  }
+
+  polylines(ctx, t, cols, t0) {
+    const n = t.length, half = (this.yMax - this.yMin) / 2;
+    const step = Math.max(1, Math.floor(n / (2 * this.w)));  // ~2 points per pixel
+    for (let k = cols.length - 1; k >= 0; k--) {
+      const col = cols[k];
+      ctx.strokeStyle = this.colors[k];
+      ctx.beginPath();
+      let pen = false, prev = null;
+      for (let i = 0; i < n; i += step) {
+        const v = col[i];
+        if (v === null || (prev !== null && Math.abs(v - prev) > half)) pen = false;
+        if (v !== null) {
+          const x = LEFT + (t[i] - t0) * this.pps, y = this.Y(v);
+          if (pen) ctx.lineTo(x, y); else ctx.moveTo(x, y);
+          pen = true;
+        }
+        prev = v;
+      }
       ctx.stroke();
+    }
+  }
+
+  // -- shared -----------------------------------------------------------------------------
+  // background, grid and y labels
+  frame(ctx) {
+    ctx.fillStyle = BACKGROUND;
+    ctx.fillRect(0, 0, this.w, this.h);
+    this.grid(ctx, LEFT);
+    ctx.fillStyle = TEXT; ctx.font = "10px sans-serif";
+    for (let k = 0; k <= 4; k++) {
+      const v = this.yMin + (k / 4) * (this.yMax - this.yMin);
+      ctx.fillText(`${Math.round(v)}${this.unit}`, 2, this.Y(v) + 3);
+    }
+  }
+
+  // the times of the left and right edges, and the names of the series, below the data
+  timeLabels(ctx, t0, t1) {
+    const h = this.h;
+    ctx.font = "10px sans-serif";
+    ctx.fillStyle = TEXT;
+    ctx.fillText(`${t0.toFixed(1)} s`, LEFT, h - 3);
+    ctx.fillText(`${t1.toFixed(1)} s`, this.right - 40, h - 3);
+    for (let k = 0; k < this.names.length; k++) {
+      ctx.fillStyle = this.colors[k];
+      ctx.fillText(this.names[k], LEFT + 80 + 80 * k, h - 3);
     }
   }
 }

@@ -8,8 +8,9 @@ const H = Math.SQRT1_2;
 export const Q_ENU_TO_THREE = new THREE.Quaternion(-H, 0, 0, H);
 const Q_THREE_TO_ENU = Q_ENU_TO_THREE.clone().invert();
 
-export function enuToThree(q) {
-  return Q_ENU_TO_THREE.clone().multiply(new THREE.Quaternion(q[1], q[2], q[3], q[0]));
+// sets a board's three.js quaternion to q_M ⊗ q for ahrskit's q = [w, x, y, z] (no allocation)
+export function setEnuQuat(board, q) {
+  board.quaternion.set(q[1], q[2], q[3], q[0]).premultiply(Q_ENU_TO_THREE);
 }
 
 export function threeToEnu(q3) {
@@ -128,8 +129,10 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
     console.warn("no WebGL:", err);
     renderer = null;
   }
-  let size = "";
+  // the size is read only when the layout changed it (reading it each frame forces a layout)
+  let size = "", resized = true;
   const resize = () => {
+    resized = false;
     const w = container.clientWidth, h = container.clientHeight;
     if (`${w}x${h}` === size) return;
     size = `${w}x${h}`;
@@ -138,11 +141,15 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
     if (renderer) renderer.setSize(w, h);
   };
   resize();
-  window.addEventListener("resize", resize);
+  if (typeof ResizeObserver !== "undefined") {
+    new ResizeObserver(() => { resized = true; }).observe(container);
+  } else {
+    window.addEventListener("resize", () => { resized = true; });
+  }
   return {
     webgl: renderer !== null, main, ref, cloud,
     render() {
-      resize();  // the layout may have changed (fonts, panels filled in)
+      if (resized) resize();  // the layout changed (fonts, panels filled in, the window)
       scene.updateMatrixWorld();
       if (renderer) renderer.render(scene, camera);
     },
