@@ -53,7 +53,25 @@ def test_feed_cursor_sends_latest_state_and_decimates_plot_rows():
     assert msg["state"]["i"] == 999 and msg["state"]["q"] == _pose(999).tolist()
     assert msg["state"]["arrival_ms"] == 12500.0
     assert len(msg["plot"]) == 100  # 100 Hz of rows out of 1 kHz of samples
+    t, *q = msg["plot"][7]  # rows [t, w, x, y, z]: every 10th sample, rounded for the plot
+    assert t == 0.07 and q == pytest.approx(_pose(70), abs=5e-7)
     assert cursor.next_message() is None
+
+
+def test_feed_cursor_sends_flags_and_counters_only_when_they_change():
+    feed = LiveFeed()
+    cursor = FeedCursor(feed)
+    feed.flags, feed.counters = {"rest": True}, {"received": 1}
+    feed.push([(0.0, _pose(0))])
+    first = cursor.next_message()
+    assert first["flags"] == {"rest": True} and first["counters"] == {"received": 1}
+    feed.flags, feed.counters = {"rest": True}, {"received": 2}  # new dicts, same flags
+    feed.push([(0.01, _pose(1))])
+    second = cursor.next_message()
+    assert "flags" not in second and second["counters"] == {"received": 2}
+    feed.flags = {"rest": False}
+    feed.push([(0.02, _pose(2))])
+    assert cursor.next_message()["flags"] == {"rest": False}
 
 
 def test_feed_ring_overrun_is_counted_not_hidden():
@@ -87,6 +105,11 @@ def test_stream_flags_of_mekf_and_paper_ekf():
     flags = stream_flags(mekf, mag_given=True)
     assert set(flags) >= {"rest", "mag_disturbed", "acc_rejected", "mag_used", "gyr_bias_deg_s"}
     assert flags["mag_used"] is (not flags["mag_disturbed"])
+    for _ in range(300):  # at rest with a gyro offset: the flags are the estimator's
+        mekf.update(np.array([0.001, -0.002, 0.0]), acc, mag)
+    diag, flags = mekf.diagnostics, stream_flags(mekf, mag_given=True)
+    assert flags["rest"] is bool(diag["rest"]) is True
+    assert flags["gyr_bias_deg_s"] == pytest.approx(np.degrees(diag["gyr_bias"]), abs=1e-4)
     paper = Estimator("paper-ekf", rate_hz=100.0)
     paper.update(gyr, acc)
     assert stream_flags(paper, mag_given=False) == {"mag_used": False}

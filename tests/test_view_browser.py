@@ -20,6 +20,8 @@ from tests._browser import open_browser, wait_for
 
 SNAPSHOT = "return window.ahrskitView.snapshot()"
 READY = "return Boolean(window.ahrskitView && window.ahrskitView.ready)"
+ANGLES_TEXT = ("return ['roll', 'pitch', 'yaw', 'heading'].map("
+               "(k) => document.getElementById(k).textContent)")
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +76,57 @@ def test_live_board_follows_the_estimator_sample_for_sample(browser, tmp_path):
     assert turned > 90.0, f"the board turned only {turned:.0f}° on the page"
     # arrival (host clock) precedes the frame (the page's clock): the timestamps agree
     assert latencies and min(latencies) > -20.0
+
+
+def _shown_flags(browser) -> dict:
+    """The page's flag chips (on or off) and its gyro-bias line."""
+    return browser.execute_script(
+        "const f = {}; for (const el of document.querySelectorAll('#flags .flag')) "
+        "f[el.dataset.flag] = el.classList.contains('on'); "
+        "const note = document.querySelector('#flags .note'); "
+        "f.gyr_bias = note ? note.textContent : null; return f;")
+
+
+def test_page_shows_the_estimators_flags_and_angles(browser):
+    """The chips follow Estimator.diagnostics (rest, then a disturbed magnetometer), and the
+    numbers are display_angles_deg of the shown quaternion."""
+    from types import SimpleNamespace
+
+    from ahrskit.view.frames import display_angles_deg
+
+    stats = SimpleNamespace(received=0, dropped=0, crc_errors=0, resyncs=0)
+    session = SimpleNamespace(reader=SimpleNamespace(stats=stats))
+    est = Estimator("mekf", rate_hz=100.0)
+    gyr, acc, mag = np.array([0.001, -0.002, 0.0005]), np.array([0.0, 0.0, 9.81]), np.array(
+        [0.0, 20.0, -40.0])
+    with ViewServer("live", port=0) as server:
+        _open(browser, server.url)
+        k = 0
+        for field, n in ((mag, 300), (2.0 * mag, 5)):  # at rest; then twice the field
+            items = []
+            for _ in range(n):
+                items.append((0.01 * k, est.update(gyr, acc, field, dt=0.01)))
+                k += 1
+            stats.received = k
+            server.feed.flags_time = -np.inf  # refresh the flags with this block
+            publish_block(server.feed, est, items, SimpleNamespace(mag=field[None]), session)
+            wait_for(lambda k=k: browser.execute_script(SNAPSHOT)["i"] == k - 1, what="the block")
+            diag = est.diagnostics
+            bias = ", ".join(f"{v:.3f}" for v in np.degrees(diag["gyr_bias"]))
+            want = {"rest": bool(diag["rest"]), "mag_disturbed": bool(diag["mag_disturbed"]),
+                    "acc_rejected": bool(diag["acc_rejected"]),
+                    "mag_used": not bool(diag["mag_disturbed"]),
+                    "gyr_bias": f"gyro bias (°/s): {bias}"}
+            wait_for(lambda want=want: _shown_flags(browser) == want, timeout_s=5,
+                     what=f"the flags {want} (shown: {_shown_flags(browser)})")
+            q = np.asarray(browser.execute_script(SNAPSHOT)["q"])
+            np.testing.assert_allclose(q, items[-1][1], atol=1e-12)
+            shown = browser.execute_script("return window.ahrskitView.shownAnglesDeg()")
+            np.testing.assert_allclose(shown, display_angles_deg(q), atol=1e-9)
+            numbers = [f"{v:.2f}" for v in display_angles_deg(q)]
+            wait_for(lambda numbers=numbers: browser.execute_script(ANGLES_TEXT) == numbers,
+                     timeout_s=5, what=f"the numbers {numbers}")
+    assert want["rest"] and want["mag_disturbed"]  # both phases showed something
 
 
 def test_page_maps_enu_to_the_three_js_world(browser):

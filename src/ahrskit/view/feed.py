@@ -152,20 +152,15 @@ def stream_flags(estimator, mag_given: bool) -> dict[str, Any]:
 
     ``mag_used`` (a magnetometer sample was given, the method fuses it and has not flagged
     it disturbed), and where the method reports them ``rest``, ``mag_disturbed``,
-    ``acc_rejected`` (bool) and ``gyr_bias_deg_s`` (3 floats, °/s).
+    ``acc_rejected`` (bool) and ``gyr_bias_deg_s`` (3 floats, °/s), all from
+    :attr:`ahrskit.Estimator.diagnostics` (``gyr_bias`` there is in rad/s).
     """
-    diag = getattr(getattr(estimator, "_stream", None), "diagnostics", None)
-    if isinstance(diag, np.ndarray):
-        from ahrskit.filters import mekf
-
-        ok = diag.shape == (mekf.DIAG_SIZE,)
-        diag = {k: v[0] for k, v in mekf.split_diagnostics(diag[None, :]).items()} if ok else {}
-    diag = diag or {}
+    diag = estimator.diagnostics  # the public, named view of the last sample's diagnostics
     flags: dict[str, Any] = {}
     for name in ("rest", "mag_disturbed", "acc_rejected"):
         if name in diag:
             flags[name] = bool(diag[name])
-    uses_mag = bool(getattr(getattr(estimator, "spec", None), "uses_mag", False))
+    uses_mag = bool(estimator.spec.uses_mag)
     flags["mag_used"] = bool(mag_given and uses_mag and not flags.get("mag_disturbed", False))
     if "gyr_bias" in diag:
         flags["gyr_bias_deg_s"] = [round(float(v), 4) for v in np.degrees(diag["gyr_bias"])]
