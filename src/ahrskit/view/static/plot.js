@@ -138,23 +138,12 @@ export class Plot {
 
   // the lines through rows [from, to) of the ring, the first series on top
   segments(ctx, from, to) {
-    const w = 1 + this.width, ring = this.ring, half = (this.yMax - this.yMin) / 2;
-    const t0 = this.edgeT - this.windowS;
-    ctx.lineWidth = 1;
+    const w = 1 + this.width, ring = this.ring, t0 = this.edgeT - this.windowS;
     for (let k = this.width - 1; k >= 0; k--) {
-      ctx.strokeStyle = this.colors[k];
-      ctx.beginPath();
-      let pen = false, prev = NaN;
+      this.penStart(ctx, k);
       for (let i = from; i < to; i++) {
-        const at = (i % this.capacity) * w, t = ring[at], v = ring[at + 1 + k];
-        if (t < t0) continue;
-        if (Number.isNaN(v) || Math.abs(v - prev) > half) pen = false;
-        if (!Number.isNaN(v)) {
-          const x = this.right - (this.edgeT - t) * this.pps, y = this.Y(v);
-          if (pen) ctx.lineTo(x, y); else ctx.moveTo(x, y);
-          pen = true;
-        }
-        prev = v;
+        const at = (i % this.capacity) * w, t = ring[at];
+        if (t >= t0) this.penTo(ctx, this.right - (this.edgeT - t) * this.pps, ring[at + 1 + k]);
       }
       ctx.stroke();
     }
@@ -196,28 +185,36 @@ export class Plot {
   }
 
   polylines(ctx, t, cols, t0) {
-    const n = t.length, half = (this.yMax - this.yMin) / 2;
-    const step = Math.max(1, Math.floor(n / (2 * this.w)));  // ~2 points per pixel
+    const n = t.length, step = Math.max(1, Math.floor(n / (2 * this.w)));  // ~2 points a pixel
     for (let k = cols.length - 1; k >= 0; k--) {
-      const col = cols[k];
-      ctx.strokeStyle = this.colors[k];
-      ctx.beginPath();
-      let pen = false, prev = null;
-      for (let i = 0; i < n; i += step) {
-        const v = col[i];
-        if (v === null || (prev !== null && Math.abs(v - prev) > half)) pen = false;
-        if (v !== null) {
-          const x = LEFT + (t[i] - t0) * this.pps, y = this.Y(v);
-          if (pen) ctx.lineTo(x, y); else ctx.moveTo(x, y);
-          pen = true;
-        }
-        prev = v;
-      }
+      this.penStart(ctx, k);
+      for (let i = 0; i < n; i += step) this.penTo(ctx, LEFT + (t[i] - t0) * this.pps, cols[k][i]);
       ctx.stroke();
     }
   }
 
   // -- shared -----------------------------------------------------------------------------
+  // the pen of series k's line: a gap (null, NaN) or a jump of more than half the range (an
+  // angle wrapping) lifts it
+  penStart(ctx, k) {
+    ctx.strokeStyle = this.colors[k];
+    ctx.lineWidth = 1;
+    ctx.beginPath();
+    this.down = false;
+    this.prev = NaN;
+  }
+
+  penTo(ctx, x, v) {
+    const gap = v === null || Number.isNaN(v);
+    if (gap || Math.abs(v - this.prev) > (this.yMax - this.yMin) / 2) this.down = false;
+    if (!gap) {
+      const y = this.Y(v);
+      if (this.down) ctx.lineTo(x, y); else ctx.moveTo(x, y);
+      this.down = true;
+    }
+    this.prev = gap ? NaN : v;
+  }
+
   // background, grid and y labels
   frame(ctx) {
     ctx.fillStyle = BACKGROUND;
