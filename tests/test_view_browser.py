@@ -174,6 +174,17 @@ def test_page_without_webgl_says_so_and_still_follows(tmp_path):
         driver.quit()
 
 
+def test_page_multisamples_unless_webgl_is_software(browser):
+    """Headless Chromium renders WebGL with SwiftShader: no multisampling (it cost ~40 % of
+    the frame), unless the address asks for it."""
+    aa = "return window.ahrskitView.antialias"
+    with ViewServer("live", port=0) as server:
+        _open(browser, server.url)
+        assert browser.execute_script(aa) is False
+        _open(browser, server.url + "?antialias=1")
+        assert browser.execute_script(aa) is True
+
+
 def test_page_states_that_it_is_exposed_beyond_loopback(browser):
     with ViewServer("live", host="0.0.0.0", port=0) as server:
         _open(browser, server.url)

@@ -47,7 +47,7 @@ def main() -> None:
         browser = open_browser(Path(profile))
         try:
             browser.set_window_size(1100, 980)
-            browser.get(server.url)
+            browser.get(server.url + "?antialias=1")  # multisampled even on SwiftShader
             wait_for(lambda: browser.execute_script("return window.ahrskitView.ready"))
             browser.execute_script(f"window.ahrskitView.seek({k})")
             time.sleep(1.0)

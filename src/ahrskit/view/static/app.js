@@ -5,7 +5,9 @@ import { Plot } from "./plot.js";
 import { buildScene, sensorAxisEnu, setEnuQuat, threeToEnu } from "./scene.js";
 
 const $ = (id) => document.getElementById(id);
-const S = buildScene($("scene"));
+// ?antialias=1 or 0 forces multisampling on or off (default: off on software WebGL only)
+const AA = new URLSearchParams(location.search).get("antialias");
+const S = buildScene($("scene"), { antialias: AA === null ? null : AA === "1" });
 const RING = 2000;  // frame times and latencies kept for the API
 const PLOT_PERIOD_MS = 33;  // the plots are drawn at most ~30 times a second
 const TEXT_PERIOD_MS = 250;  // the numbers, flags and counters at most 4 times a second
@@ -216,6 +218,7 @@ let mode = null, source = null;
 window.ahrskitView = {
   ready: false,
   webgl: S.webgl,
+  antialias: S.antialias,                                   // the 3-D view is multisampled
   mode: () => mode,
   lastQuat: () => threeToEnu(S.main.quaternion),            // read back from the model
   refQuat: () => (S.ref.visible ? threeToEnu(S.ref.quaternion) : null),

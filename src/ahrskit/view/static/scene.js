@@ -102,7 +102,25 @@ function sphere(capacity) {
   return { group: g, geom, pos, capacity };
 }
 
-export function buildScene(container, { pointCapacity = 50000 } = {}) {
+// true when WebGL is rasterised on the CPU (SwiftShader, llvmpipe: headless or no GPU), where
+// multisampling costs more than the rest of the frame (measured: 42 → 30 ms of browser CPU a
+// frame without it, see docs/view.md)
+export function softwareWebgl() {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl2");
+    if (!gl) return false;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    const lose = gl.getExtension("WEBGL_lose_context");
+    if (lose) lose.loseContext();
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch (err) {
+    return false;
+  }
+}
+
+// antialias: multisample the 3-D view (default: unless WebGL is software-rendered)
+export function buildScene(container, { pointCapacity = 50000, antialias = null } = {}) {
   const scene = new THREE.Scene();
   scene.background = new THREE.Color(0xfafafa);
   scene.add(new THREE.AmbientLight(0xffffff, 1.6));
@@ -123,7 +141,8 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
   scene.add(cloud.group);
   let renderer = null;
   try {
-    renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    antialias = antialias === null ? !softwareWebgl() : antialias;
+    renderer = new THREE.WebGLRenderer({ antialias, preserveDrawingBuffer: true });
     container.appendChild(renderer.domElement);
   } catch (err) {
     console.warn("no WebGL:", err);
@@ -147,7 +166,7 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
     window.addEventListener("resize", () => { resized = true; });
   }
   return {
-    webgl: renderer !== null, main, ref, cloud,
+    webgl: renderer !== null, antialias: renderer !== null && antialias, main, ref, cloud,
     render() {
       if (resized) resize();  // the layout changed (fonts, panels filled in, the window)
       scene.updateMatrixWorld();
