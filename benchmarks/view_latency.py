@@ -19,6 +19,8 @@ selenium, ``chromium`` and ``chromium-driver``; see docs/view.md). The simulated
   loop hands it over) to the end of the animation frame that shows it (the page's
   ``performance.timeOrigin + performance.now()``; same machine, same clock). Target < 50 ms.
 
+``--msaa`` only compares two unfed pages side by side, with and without multisampling.
+
 The load average is printed with each pair: the machine is shared. ``--against REV``
 alternates rounds between this checkout and git revision REV (its ``src`` on PYTHONPATH, one
 process per round): before and after under the same load.
@@ -129,6 +131,38 @@ def pair(browsers, rate_hz: int, seconds: float) -> dict[bool, dict]:
             got["browser_ms_per_frame"] = 1e3 * cpu / max(got["fps"], 1e-9)
             out[connected] = got
     return out
+
+
+def msaa(rounds: int, seconds: float) -> int:
+    """Two unfed pages side by side, with (``?antialias=1``) and without multisampling: their
+    frame rates and browser CPU per frame; the browsers swap roles between rounds."""
+    from tests._browser import open_browser, wait_for
+
+    view = "window.ahrskitView"
+    with tempfile.TemporaryDirectory() as profiles:
+        browsers = [open_browser(Path(profiles) / name) for name in "ab"]
+        try:
+            for k in range(rounds):
+                pages = list(zip(browsers[::-1] if k % 2 else browsers, ("1", "0"), strict=True))
+                with ViewServer("live", port=0) as server:
+                    for browser, aa in pages:
+                        browser.get(f"{server.url}?antialias={aa}")
+                        wait_for(lambda b=browser: b.execute_script(f"return {view}.ready"))
+                    time.sleep(1.0)
+                    start_ms, wall0 = time.time() * 1e3, time.monotonic()
+                    cpu0 = [browser_cpu_s(b) for b, _ in pages]
+                    time.sleep(seconds)
+                    wall, end_ms = time.monotonic() - wall0, time.time() * 1e3
+                    for (browser, aa), c in zip(pages, cpu0, strict=True):
+                        fps = frame_rate(browser, start_ms, end_ms)
+                        cpu = (browser_cpu_s(browser) - c) / wall
+                        print(f"round {k + 1}, antialias {'on ' if aa == '1' else 'off'}: "
+                              f"{fps:5.1f} frames/s, browser {100 * cpu:3.0f} % CPU = "
+                              f"{1e3 * cpu / max(fps, 1e-9):5.1f} ms/frame; {load_average()}")
+        finally:
+            for browser in browsers:
+                browser.quit()
+    return 0
 
 
 def report(rate_hz: int, connected: bool, got: dict) -> None:
@@ -256,9 +290,13 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=4, help="fed/unfed pairs at each rate")
     parser.add_argument("--against", metavar="REV",
                         help="alternate rounds with git revision REV's view (before/after)")
+    parser.add_argument("--msaa", action="store_true",
+                        help="only compare two unfed pages with and without multisampling")
     parser.add_argument("--first-round", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--json", action="store_true", help="end with the figures as JSON")
     args = parser.parse_args()
+    if args.msaa:
+        return msaa(args.rounds, args.seconds)
     if args.against:
         code = against(args.against, args.rounds, args.seconds)
         print(f"at the end: {load_average()}")
