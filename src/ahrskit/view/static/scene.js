@@ -8,8 +8,9 @@ const H = Math.SQRT1_2;
 export const Q_ENU_TO_THREE = new THREE.Quaternion(-H, 0, 0, H);
 const Q_THREE_TO_ENU = Q_ENU_TO_THREE.clone().invert();
 
-export function enuToThree(q) {
-  return Q_ENU_TO_THREE.clone().multiply(new THREE.Quaternion(q[1], q[2], q[3], q[0]));
+// sets a board's three.js quaternion to q_M ⊗ q for ahrskit's q = [w, x, y, z] (no allocation)
+export function setEnuQuat(board, q) {
+  board.quaternion.set(q[1], q[2], q[3], q[0]).premultiply(Q_ENU_TO_THREE);
 }
 
 export function threeToEnu(q3) {
@@ -101,7 +102,25 @@ function sphere(capacity) {
   return { group: g, geom, pos, capacity };
 }
 
-export function buildScene(container, { pointCapacity = 50000 } = {}) {
+// true when WebGL is rasterised on the CPU (SwiftShader, llvmpipe: headless or no GPU), where
+// multisampling costs more than the rest of the frame (measured: 42 → 30 ms of browser CPU a
+// frame without it, see docs/view.md)
+export function softwareWebgl() {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl2");
+    if (!gl) return false;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    const lose = gl.getExtension("WEBGL_lose_context");
+    if (lose) lose.loseContext();
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch (err) {
+    return false;
+  }
+}
+
+// antialias: multisample the 3-D view (default: unless WebGL is software-rendered)
+export function buildScene(container, { pointCapacity = 50000, antialias = null } = {}) {
   const scene = new THREE.Scene();
   scene.background = new THREE.Color(0xfafafa);
   scene.add(new THREE.AmbientLight(0xffffff, 1.6));
@@ -122,14 +141,17 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
   scene.add(cloud.group);
   let renderer = null;
   try {
-    renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    antialias = antialias === null ? !softwareWebgl() : antialias;
+    renderer = new THREE.WebGLRenderer({ antialias, preserveDrawingBuffer: true });
     container.appendChild(renderer.domElement);
   } catch (err) {
     console.warn("no WebGL:", err);
     renderer = null;
   }
-  let size = "";
+  // the size is read only when the layout changed it (reading it each frame forces a layout)
+  let size = "", resized = true;
   const resize = () => {
+    resized = false;
     const w = container.clientWidth, h = container.clientHeight;
     if (`${w}x${h}` === size) return;
     size = `${w}x${h}`;
@@ -138,11 +160,15 @@ export function buildScene(container, { pointCapacity = 50000 } = {}) {
     if (renderer) renderer.setSize(w, h);
   };
   resize();
-  window.addEventListener("resize", resize);
+  if (typeof ResizeObserver !== "undefined") {
+    new ResizeObserver(() => { resized = true; }).observe(container);
+  } else {
+    window.addEventListener("resize", () => { resized = true; });
+  }
   return {
-    webgl: renderer !== null, main, ref, cloud,
+    webgl: renderer !== null, antialias: renderer !== null && antialias, main, ref, cloud,
     render() {
-      resize();  // the layout may have changed (fonts, panels filled in)
+      if (resized) resize();  // the layout changed (fonts, panels filled in, the window)
       scene.updateMatrixWorld();
       if (renderer) renderer.render(scene, camera);
     },
