@@ -92,6 +92,7 @@ from ahrskit.filters.mekf.layout import (
     kernel,
     part,
 )
+from ahrskit.filters.mekf.samples import sample_inputs
 
 # --- Step parts on the buffer.
 
@@ -350,9 +351,7 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
     """
     b = make_buffer(s, c)
     for i in range(gyr.shape[0]):
-        j = i if has_mag else 0
-        step(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
+        step(b, *sample_inputs(gyr, acc, mag, has_mag, dt, i))
         copy_outputs(b, q_out, d_out, i)
     mirror_covariance(b, S_P)
     for i in range(STATE_SIZE):
