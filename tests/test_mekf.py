@@ -548,7 +548,7 @@ def test_every_kernel_is_cached_in_a_kernel_source():
     sources = set(kernel_files())
     found = 0
     for name in ("layout", "geometry", "covariance", "step", "stream_kernels",
-                 "smoother_kernels"):
+                 "samples", "smoother_kernels", "smoother_algebra"):
         module = importlib.import_module(f"ahrskit.filters.mekf.{name}")
         for value in vars(module).values():
             if isinstance(value, CPUDispatcher) and value.py_func.__module__ == module.__name__:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import ahrskit
-from ahrskit.filters import get_method, mekf_smoother
-from tests import _mekf_wrappers as W
+from ahrskit import quaternion as Q
+from ahrskit.filters import get_method, make_params, mekf_smoother
 from tests.test_mekf import errors_deg, integrate, measure, smooth_rates
 
 
@@ -82,51 +82,123 @@ def test_registry_and_offline():
         ahrskit.Estimator("mekf-smoother", rate_hz=100.0)
 
 
-def _unpack(row):
-    p = np.zeros((8, 8))
-    p[np.triu_indices(8)] = row
-    return p + np.triu(p, 1).T
-
-
-def test_backward_covariance_equals_dense_rts(sim):
-    """Packed storage, structured F, LDLᵀ gain and covariance step against numpy RTS."""
+def _kernel_pass(gyr, acc, mag, dt, params, chi2_max=math.inf):
+    """The compiled forward and backward passes (guard off by default)."""
     from ahrskit.filters import mekf
     from ahrskit.filters.mekf import layout as K
-    from ahrskit.filters.mekf.smoother_kernels import forward, smooth
+    from ahrskit.filters.mekf.smoother_kernels import forward, n_marks, smooth
 
-    dt, _q, _bias, gyr, acc, mag = (x[:400] if isinstance(x, np.ndarray) and x.ndim == 2
-                                    else x for x in sim)
     n = gyr.shape[0]
-    xp, xf, pf = np.empty((n, K.NS)), np.empty((n, K.NS)), np.empty((n, K.NP))
-    q_out, d_out = np.empty((n, 4)), np.empty((n, K.DIAG_SIZE))
-    c = mekf.coefficients(mekf_smoother.DEFAULT)
+    q_out, d_out, t_out = np.empty((n, 4)), np.empty((n, K.DIAG_SIZE)), np.empty(n)
+    marks = np.empty((n_marks(n), K.BUFFER_SIZE))
+    c = mekf.coefficients(params)
     dts = np.full(n, dt)
-    forward(mekf.initial_state(), c, gyr, acc, mag, True, dts, xp, xf, pf, q_out, d_out)
-    # the forward pass is mekf's filter: same final covariance as the batch kernel
-    state = mekf.initial_state()
-    mekf.run(state, mekf.coefficients(mekf_smoother.DEFAULT), gyr, acc, mag, True,
-             np.full(n, dt), np.empty((n, 4)), np.empty((n, K.DIAG_SIZE)))
-    np.testing.assert_allclose(_unpack(pf[-1]), state[K.S_P:K.S_P + 64].reshape(8, 8),
-                               rtol=0, atol=1e-15)
-    rest = d_out[:, K.D_REST] != 0.0
-    smooth(c, acc, dts, xp, xf, pf, q_out, d_out)
-    ps = _unpack(pf[-1])
-    sig = [np.sqrt(np.diag(ps)[:3])]
+    forward(mekf.initial_state(), c, gyr, acc, mag, True, dts, q_out, d_out, marks)
+    smooth(c, gyr, acc, mag, True, dts, marks, q_out, d_out, t_out, chi2_max)
+    return q_out, mekf.split_diagnostics(d_out), t_out
+
+
+def test_backward_pass_equals_dense_rts(sim):
+    """Segments, replay, packed storage, structured F, LDLᵀ gain: as the dense reference."""
+    from ahrskit.filters.mekf import rts_reference as ref
+    from ahrskit.filters.mekf.smoother_kernels import SEGMENT
+
+    dt, _q, _bias, gyr, acc, mag = sim
+    n = SEGMENT + 300  # two segments: the hand-over between them is checked too
+    gyr, acc, mag = gyr[:n], acc[:n], mag[:n]
     params = mekf_smoother.DEFAULT
-    for k in range(n - 2, -1, -1):
-        r = np.empty(9)
-        W.rotation_matrix(xp[k + 1, :4].copy(), r)
-        a_blk, g_blk = np.empty(9), np.empty(6)
-        W.transition_blocks(r, r.reshape(3, 3) @ acc[k + 1], dt, a_blk, g_blk)
-        f = np.eye(8)
-        f[0:3, 3:6] = a_blk.reshape(3, 3)
-        f[6:8, 0:3] = g_blk.reshape(2, 3)
-        sg = params.rest_gyr_noise_rad_s_sqrt_hz if rest[k] else params.gyr_noise_rad_s_sqrt_hz
-        q_noise = np.diag([sg**2] * 3 + [params.gyr_bias_rw_rad_s2_sqrt_hz**2] * 3
-                          + [params.acc_noise_m_s2_sqrt_hz**2] * 2) * dt
-        p_post = _unpack(pf[k])
-        p_prior = f @ p_post @ f.T + q_noise
-        c = p_post @ f.T @ np.linalg.inv(p_prior)
-        ps = p_post + c @ (ps - p_prior) @ c.T
-        sig.append(np.sqrt(np.diag(ps)[:3]))
-    np.testing.assert_allclose(d_out[:, K.D_SIG:K.D_SIG + 3], np.array(sig[::-1]), rtol=1e-6)
+    q_k, d_k, _t = _kernel_pass(gyr, acc, mag, dt, params)
+    dts = np.full(n, dt)
+    xp, xf, p_post, rest = ref.forward_states(gyr, acc, mag, dts, params)
+    xs, ps = ref.rts(xp, xf, p_post, acc, dts, rest, params)
+    sig = np.sqrt(np.diagonal(ps, axis1=1, axis2=2)[:, :3])
+    np.testing.assert_allclose(d_k["sigma_att"], sig, rtol=1e-6)
+    np.testing.assert_allclose(d_k["gyr_bias"], xs[:, 4:7], rtol=0, atol=1e-9)
+    e = errors_deg(q_k, xs[:, :4])["total"]
+    assert e.max() < 1e-6  # degrees
+
+
+def test_forward_pass_is_mekf_and_replay_is_exact(sim):
+    """The forward pass is ``mekf``'s filter, and a replayed segment repeats it bit for bit."""
+    from ahrskit.filters import mekf
+    from ahrskit.filters.mekf import layout as K
+    from ahrskit.filters.mekf.smoother_kernels import SEGMENT, forward, n_marks, replay
+
+    dt, _q, _bias, gyr, acc, mag = sim
+    n = 2 * SEGMENT + 10
+    gyr, acc, mag, dts = gyr[:n], acc[:n], mag[:n], np.full(n, dt)
+    c = mekf.coefficients(mekf.DEFAULT)
+    q_s, d_s = np.empty((n, 4)), np.empty((n, K.DIAG_SIZE))
+    marks = np.empty((n_marks(n), K.BUFFER_SIZE))
+    forward(mekf.initial_state(), c, gyr, acc, mag, True, dts, q_s, d_s, marks)
+    q_m, d_m = np.empty((n, 4)), np.empty((n, K.DIAG_SIZE))
+    mekf.run(mekf.initial_state(), c, gyr, acc, mag, True, dts, q_m, d_m)
+    np.testing.assert_array_equal(q_s, q_m)
+    np.testing.assert_array_equal(d_s, d_m)
+    seg = (n - 1) // SEGMENT
+    start = seg * SEGMENT
+    rows = n - start
+    xp, xf, pf = np.empty((rows, K.NS)), np.empty((rows, K.NS)), np.empty((rows, K.NP))
+    replay(np.empty(K.BUFFER_SIZE), marks[seg], gyr, acc, mag, True, dts, start, n, xp, xf, pf)
+    np.testing.assert_array_equal(xf[:, :4], q_m[start:])
+    np.testing.assert_array_equal(xf[:, 4:7], d_m[start:, K.D_BIAS:K.D_BIAS + 3])
+
+
+def test_smoothed_nees_is_consistent():
+    """Smoothed attitude errors over Monte-Carlo runs of the model are χ²-consistent, at the
+    tenth of the recording (where the future matters most) and in the middle; the guard's statistic
+    T has mean 1 (χ²(1)) and is rarely beyond the 3σ limit."""
+    from scipy import stats
+
+    params = make_params(get_method("mekf"), gyr_noise_rad_s_sqrt_hz=0.01,
+                         vel_noise_m_s_sqrt_hz=0.02, acc_noise_m_s2_sqrt_hz=0.01,
+                         mag_noise_ut_sqrt_hz=0.2, gyr_bias_rw_rad_s2_sqrt_hz=1e-6,
+                         mag_norm_th=0.5, gyr_bias_init_rad_s=1e-3, rest_gyr_th_rad_s=1e-9)
+    rng = np.random.default_rng(12)
+    dt, n, runs = 0.01, 1500, 40
+    at = (n // 10, n // 2)
+    nees = np.zeros((len(at), 3))
+    t_all = []
+    for _ in range(runs):
+        omega = smooth_rates(rng, n, dt, amp_rad_s=0.5)
+        q = integrate(omega, dt)
+        vel = 0.02 / math.sqrt(dt) * rng.standard_normal((n, 3))
+        vel[:, 2] = 0.0
+        a_ext = np.zeros((n, 3))
+        a_ext[1:] = np.diff(vel, axis=0) / dt
+        gyr, acc, mag = measure(rng, q, omega, bias=1e-3 * rng.standard_normal(3),
+                                gyr_noise=0.01, acc_noise=0.01, mag_noise=0.2, a_ext=a_ext,
+                                dt=dt)
+        q_s, d, t_stat = _kernel_pass(gyr, acc, mag, dt, params)
+        for r, k in enumerate(at):
+            e = Q.multiply(q[k], Q.conjugate(q_s[k]))  # earth-frame error exp(δθ)
+            nees[r] += (2.0 * e[1:] * np.sign(e[0]) / d["sigma_att"][k]) ** 2
+        t_all.append(t_stat[: n - 1])
+    lo, hi = stats.chi2.ppf([0.001, 0.999], runs)
+    assert np.all((lo < nees) & (nees < hi)), (nees, lo, hi)
+    t_all = np.concatenate(t_all)
+    assert 0.5 < t_all.mean() < 2.0, t_all.mean()
+    assert np.mean(t_all > mekf_smoother.GUARD_CHI2) < 0.02
+
+
+def test_guard_limits_an_inconsistent_heading_correction(sim):
+    """A magnetometer rotated by 5° for the second half (a field the model takes as white
+    noise) drags the smoothed heading of the first half; the guard flags it and keeps the
+    output correction within 3σ of its predicted spread."""
+    dt, _q, _bias, gyr, acc, mag = sim
+    mag = mag.copy()
+    h = mag.shape[0] // 2
+    c, s = math.cos(math.radians(5.0)), math.sin(math.radians(5.0))
+    mag[h:, :2] = mag[h:, :2] @ np.array([[c, s], [-s, c]])
+    params = mekf_smoother.PRESETS["mekf"]
+    q_free, _d, t_stat = _kernel_pass(gyr, acc, mag, dt, params)
+    q_g, _d, t_g = _kernel_pass(gyr, acc, mag, dt, params, mekf_smoother.GUARD_CHI2)
+    np.testing.assert_array_equal(t_stat, t_g)  # the statistic is the plain RTS one
+    guarded = t_stat > mekf_smoother.GUARD_CHI2
+    assert guarded.any()
+    np.testing.assert_array_equal(q_g[~guarded], q_free[~guarded])
+    fwd = ahrskit.estimate(gyr, acc, mag, rate_hz=1 / dt, method="mekf")
+    moved_free = errors_deg(q_free, fwd.quat)["heading"]
+    moved_g = errors_deg(q_g, fwd.quat)["heading"]
+    assert np.all(moved_g[guarded] <= moved_free[guarded] + 1e-9)
+    assert moved_g[guarded].mean() < moved_free[guarded].mean()

@@ -37,4 +37,8 @@ GLOSSARY: dict[str, Term] = {
     "acc_error_deg": Term("deg", (), "angle between measured and predicted gravity (Fusion)"),
     "mag_error_deg": Term("deg", (), "angle between measured and predicted field (Fusion)"),
     "startup": Term("bool", (), "initialisation phase (Fusion)"),
+    "smooth_consistency": Term("1", (), "smoothed − forward heading, squared, over the variance "
+                               "of that difference: χ²(1) when the model holds (mekf-smoother)"),
+    "smooth_guarded": Term("bool", (), "heading correction limited by the smoother's "
+                           "consistency guard"),
 }

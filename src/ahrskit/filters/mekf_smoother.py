@@ -1,12 +1,11 @@
 r"""``mekf-smoother``: the forward ``mekf`` plus a Rauch–Tung–Striebel pass on the error state.
 
 For a recording, every sample can use the future too. The forward pass is exactly
-:func:`ahrskit.filters.mekf.step` (``MekfParams``; with the ``mekf`` preset it reproduces
-``mekf`` to the last bit, rest, disturbance and rejection decisions included); it
-stores, per sample, the prior (after propagation) and the posterior nominal state and
-covariance, and the transition :math:`F_k`. The backward pass runs the
-RTS recursion on the 8-dimensional error state (attitude in the earth frame, gyro bias,
-horizontal pseudo-velocity), from the last sample to the first:
+:func:`ahrskit.filters.mekf.step` (``MekfParams``; with the default preset, ``mekf``'s
+parameters, it reproduces ``mekf`` to the last bit, rest, disturbance and rejection
+decisions included). The backward pass runs the RTS recursion on the 8-dimensional error
+state (attitude in the earth frame, gyro bias, horizontal pseudo-velocity), from the last
+sample to the first:
 
 .. math::
     δ_{k+1} &= x^s_{k+1} \ominus x^-_{k+1}
@@ -19,9 +18,16 @@ horizontal pseudo-velocity), from the last sample to the first:
 formed).
 The gyro bias is smoothed with the attitude, so a bias learned late (at a final rest)
 corrects the beginning; an external acceleration or a magnetic disturbance is bridged
-from both sides by the gyro. Memory: about 0.6 kB per sample (the posterior covariances as packed
-upper triangles, priors and posteriors of the nominal state, the outputs; the backward pass
-recomputes each prior covariance from the posterior, bit for bit as the forward pass did).
+from both sides by the gyro. The backward pass replays the forward pass segment by segment
+from marks the forward pass left (:mod:`.mekf.smoother_kernels`), so it holds the forward
+states of one segment only: memory is the outputs' (about 150 bytes a sample), time two
+forward passes and one backward pass; each prior covariance is recomputed from its
+posterior, bit for bit as the forward pass did.
+
+Consistency guard: where the heading correction of the backward pass is beyond 3σ of
+its predicted spread (:math:`T > 9`, :data:`GUARD_CHI2`) — the future contradicts the
+forward pass more than the model's noise allows, as a magnetometer error correlated over
+tens of seconds does — the output correction is limited to 3σ (``smooth_guarded``).
 
 Why RTS and not a second, reversed-time filter: the RTS pass reuses the forward
 covariances exactly and needs no reversed rest/disturbance logic; the result is the
@@ -33,7 +39,9 @@ is the gyro's and drifts (the smoother cannot observe it either).
 
 Diagnostics: as ``mekf`` (see :mod:`ahrskit.filters.mekf`), with ``gyr_bias``,
 ``sigma_att`` and ``velocity`` smoothed; ``rest``, ``acc_rejected``, ``mag_disturbed``,
-``innov_mag`` and ``mag_ref`` are the forward pass's decisions and values.
+``innov_mag`` and ``mag_ref`` are the forward pass's decisions and values;
+``smooth_consistency`` (N,) the guard's statistic :math:`T` (χ²(1) when the model holds),
+``smooth_guarded`` (N,) bool where it limited the heading correction.
 """
 
 from __future__ import annotations
@@ -45,11 +53,13 @@ import numpy as np
 from ahrskit.filters import mekf
 from ahrskit.filters.base import NO_MAG, MethodSpec, register
 from ahrskit.filters.mekf import DIAG_SIZE, MekfParams
-from ahrskit.filters.mekf.layout import NP, NS
-from ahrskit.filters.mekf.smoother_kernels import forward, smooth
+from ahrskit.filters.mekf.layout import BUFFER_SIZE
+from ahrskit.filters.mekf.smoother_kernels import forward, n_marks, smooth
 
 __all__ = [
     "DEFAULT",
+    "DIAGNOSTICS",
+    "GUARD_CHI2",
     "PRESETS",
     "PRESETS_6D",
     "batch",
@@ -57,13 +67,18 @@ __all__ = [
     "smooth",
 ]
 
-#: ``mekf``'s parameters but for ``mag_dist_time_s`` (×4: the smoother bridges a disturbed
-#: field from both sides, so it can afford to down-weight it more); chosen on the 12 BROAD
-#: trials (mean total 1.25°, vqf offline 1.59°; 1.28° with mekf's 0.04, 1.26° with 0.08);
-#: leave-one-group-out picks between ×1 and ×8 of 0.04, the middle ×4 is kept.
-#:   ahrskit tune ../shared/data/broad --method mekf-smoother --param mag_dist_time_s=0.02:0.5:log
-DEFAULT = dataclasses.replace(mekf.DEFAULT, mag_dist_time_s=0.16)
-PRESETS = {"default": DEFAULT, "mekf": mekf.DEFAULT}
+#: ``mekf``'s parameters: the forward pass is ``mekf`` itself, so "never worse than the
+#: forward pass" is "never worse than ``mekf``" (docs/smoother.md).
+DEFAULT = mekf.DEFAULT
+#: ``bridge``: the former default, ``mag_dist_time_s`` ×4 (0.16 s), chosen on the 12 BROAD
+#: trials; it makes the forward pass itself worse on 3 of them (docs/smoother.md).
+PRESETS = {"default": DEFAULT, "mekf": mekf.DEFAULT,
+           "bridge": dataclasses.replace(mekf.DEFAULT, mag_dist_time_s=0.16)}
+#: Largest consistency statistic T (χ²(1) under the model) whose heading correction is
+#: output in full: 3σ (see :mod:`.mekf.smoother_kernels`).
+GUARD_CHI2 = 9.0
+#: ``mekf``'s diagnostics and the guard's.
+DIAGNOSTICS = (*mekf.DIAGNOSTICS.names(), "smooth_consistency", "smooth_guarded")
 #: The 6-D smoother shares ``mekf-6d``'s preset (inclination 0.545°, vqf offline 6-D 0.549°).
 PRESETS_6D = mekf.PRESETS_6D
 
@@ -73,25 +88,27 @@ def batch(gyr, acc, mag, dt, params: MekfParams):
     """Run ``mekf-smoother`` over a recording (inputs validated by the API)."""
     n = gyr.shape[0]
     has_mag = mag is not None
-    xp = np.empty((n, NS))
-    xf = np.empty((n, NS))
-    pf = np.empty((n, NP))
+    m = mag if has_mag else NO_MAG
     d_out = np.empty((n, DIAG_SIZE))
     q_out = np.empty((n, 4))
+    t_out = np.empty(n)
+    marks = np.empty((n_marks(n), BUFFER_SIZE))
     c = mekf.coefficients(params)
-    forward(mekf.initial_state(), c, gyr, acc, mag if has_mag else NO_MAG, has_mag,
-            dt, xp, xf, pf, q_out, d_out)
-    smooth(c, acc, dt, xp, xf, pf, q_out, d_out)
-    return q_out, mekf.split_diagnostics(d_out)
+    forward(mekf.initial_state(), c, gyr, acc, m, has_mag, dt, q_out, d_out, marks)
+    smooth(c, gyr, acc, m, has_mag, dt, marks, q_out, d_out, t_out, GUARD_CHI2)
+    diagnostics = mekf.split_diagnostics(d_out)
+    diagnostics["smooth_consistency"] = t_out
+    diagnostics["smooth_guarded"] = t_out > GUARD_CHI2
+    return q_out, diagnostics
 
 
 SUMMARY = "mekf forward + Rauch–Tung–Striebel backward pass (offline)"
 register(MethodSpec(
     name="mekf-smoother", summary=SUMMARY, params_type=MekfParams, presets=PRESETS,
-    batch=batch, stream=None, uses_mag=True, offline=True, diagnostics=mekf.DIAGNOSTICS.names(),
+    batch=batch, stream=None, uses_mag=True, offline=True, diagnostics=DIAGNOSTICS,
 ))
 register(MethodSpec(
     name="mekf-smoother-6d", summary=SUMMARY + "; no magnetometer (heading drifts)",
     params_type=MekfParams, presets=PRESETS_6D, batch=batch, stream=None, uses_mag=False,
-    offline=True, diagnostics=mekf.DIAGNOSTICS.names(),
+    offline=True, diagnostics=DIAGNOSTICS,
 ))

@@ -88,8 +88,9 @@ in one buffer (:mod:`.layout`) and allocate nothing in the loop (docs/mekf-speed
 
 The package: :mod:`.params`, :mod:`.layout`, :mod:`.geometry` (rotations, the heading),
 :mod:`.covariance` (propagation, scalar updates), :mod:`.step` (one sample, the batch loop),
-:mod:`.stream_kernels` and :mod:`.stream` (one sample per call), :mod:`.smoother_kernels`
-(``mekf-smoother``).
+:mod:`.stream_kernels` and :mod:`.stream` (one sample per call), :mod:`.samples` (a
+sample's step arguments); ``mekf-smoother``: :mod:`.smoother_kernels`, :mod:`.smoother_algebra`
+and its dense reference :mod:`.rts_reference`.
 
 Diagnostics (``Estimate.diagnostics``)
 --------------------------------------

@@ -1,10 +1,21 @@
-"""Kernels of ``mekf-smoother``: the forward pass with storage, the RTS backward pass."""
+r"""One RTS step of ``mekf-smoother`` on its buffer: the 8×8 algebra of the backward pass.
+
+The smoother's buffer is the filter's (:data:`~.layout.BUFFER`) followed by the regions
+``Z_*`` below; :func:`smooth_step` takes the smoothed state and covariance of sample
+:math:`k+1` (``Z_XS``, ``Z_PS``) to those of sample :math:`k`, from the forward pass's
+prior nominal state ``xp``, posterior ``xf`` and packed posterior covariance ``pf`` (rows
+of one replayed segment, see :mod:`.smoother_kernels`). The dense reference is
+:mod:`.rts_reference`.
+
+The products work on rows of eight floats held as two 4-lane vectors (:mod:`ahrskit._simd`);
+they are written for the 8-dimensional error state (:data:`~.layout.NX`), which an import
+check enforces: a state added to the forward filter must extend :func:`transition_times_posterior`
+(its rows of :math:`F`) and the row type here.
+"""
 
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 from ahrskit._fastmath import fma
 from ahrskit._simd import v4_add, v4_fma, v4_load, v4_of, v4_scale, v4_store, v4_sub
@@ -12,17 +23,11 @@ from ahrskit.filters.mekf.covariance import propagate_upper
 from ahrskit.filters.mekf.geometry import earth_specific_force, rotation_into, rotvec_mul
 from ahrskit.filters.mekf.layout import (
     B_C,
-    B_XP,
     BUFFER_SIZE,
     C_QA,
     C_QB,
     C_QG,
     C_RREST,
-    D_BIAS,
-    D_REST,
-    D_SIG,
-    D_VEL,
-    N_COEF,
     NS,
     NX,
     S_B,
@@ -34,12 +39,11 @@ from ahrskit.filters.mekf.layout import (
     kernel,
     part,
 )
-from ahrskit.filters.mekf.step import copy_outputs, make_buffer, step
 from ahrskit.filters.small_angles import atan_ratio
 
-# --- Smoother (mekf-smoother): forward pass with storage, RTS backward pass.
-
-
+if NX != 8:  # pragma: no cover - guards a merge that adds error states
+    raise ImportError(f"smoother_algebra is written for NX = 8 error states, the layout has {NX}: "
+                      "extend transition_times_posterior and the rows of eight")
 
 @kernel
 def packed(i, j):
@@ -53,63 +57,34 @@ def packed_sym(i, j):
     return packed(i, j) if i <= j else packed(j, i)
 
 
-@kernel
-def store_sample(b, xp, x, p, k):
-    """Prior and posterior nominal states into ``xp[k]``, ``x[k]`` (NS,) and the packed
-    covariance into ``p[k]`` (NP,)."""
-    for a in range(NS):
-        xp[k, a] = b[B_XP + a]
-        x[k, a] = b[a]
-    for i in range(NX):
-        for j in range(i, NX):
-            p[k, packed(i, j)] = b[S_P + 8 * i + j]
-
-
-@kernel
-def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
-    """Forward ``mekf`` keeping the prior nominal states ``xp`` and the posteriors ``xf, pf``.
-
-    ``pf`` (N, NP) holds packed upper triangles; ``q_out`` (N, 4) and ``d_out``
-    (N, DIAG_SIZE) receive the filtered outputs. The prior covariances are not stored: the
-    backward pass recomputes them from ``pf`` exactly (same kernel, same inputs), which
-    halves the memory and its traffic.
-    """
-    b = make_buffer(s, c)
-    for i in range(gyr.shape[0]):
-        j = i if has_mag else 0
-        step(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
-        copy_outputs(b, q_out, d_out, i)
-        store_sample(b, xp, xf, pf, i)
-
-
-# Backward-pass regions, after the filter's buffer (full row-major 8×8 unless said).
+# Backward-pass regions, after the filter's buffer (full row-major NX×NX unless said).
 Z_PS = BUFFER_SIZE  # P^s_{k+1}, then P^s_k (its upper triangle is the one read)
-Z_L = Z_PS + 64  # LDLᵀ factor of P⁻_{k+1} (see prior_ldl)
-Z_G = Z_L + 64  # F P⁺_k, then the gain Cᵀ in its place
-Z_D = Z_G + 64  # P^s_{k+1} - P⁻_{k+1}
-Z_T = Z_D + 64  # (P^s_{k+1} - P⁻_{k+1}) Cᵀ
-Z_XS = Z_T + 64  # NS: smoothed nominal state
+Z_L = Z_PS + NX * NX  # LDLᵀ factor of P⁻_{k+1} (see prior_ldl)
+Z_G = Z_L + NX * NX  # F P⁺_k, then the gain Cᵀ in its place
+Z_D = Z_G + NX * NX  # P^s_{k+1} - P⁻_{k+1}
+Z_T = Z_D + NX * NX  # (P^s_{k+1} - P⁻_{k+1}) Cᵀ
+Z_XS = Z_T + NX * NX  # NS: smoothed nominal state
 Z_DL = Z_XS + NS  # NX: δ_{k+1}
 Z_C = Z_DL + NX  # NX: the correction C δ_{k+1}
 SMOOTH_BUFFER_SIZE = Z_C + NX
 
 
 @part
-def prior_from_posterior(b, xp, pf, acc, dt, rest, k):
+def prior_from_posterior(b, xp, pf, ax, ay, az, dt, rest, k):
     r"""Recompute :math:`P^-_{k+1} = F P^+_k F^\top + Q` into the upper triangle at ``S_P``.
 
     From :math:`P^+_k` (the packed ``pf[k]``), as the forward pass did: :math:`R` of the prior
-    quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}`, the rest-dependent gyro noise of
-    sample ``k``. Leaves :math:`R, \tilde a` in ``b``.
+    quaternion ``xp[k+1]``, :math:`\tilde a = R a_{k+1}` (``ax, ay, az`` the specific force
+    of sample :math:`k+1`, m/s²), the rest-dependent gyro noise of sample ``k``. Leaves
+    :math:`R, \tilde a` in ``b``.
     """
     for a in range(4):
         b[S_Q + a] = xp[k + 1, S_Q + a]
     rotation_into(b, S_Q, b, W_R)
-    earth_specific_force(b, acc[k + 1, 0], acc[k + 1, 1], acc[k + 1, 2])
+    earth_specific_force(b, ax, ay, az)
     for i in range(NX):
         for j in range(i, NX):
-            b[S_P + 8 * i + j] = pf[k, packed(i, j)]
+            b[S_P + NX * i + j] = pf[k, packed(i, j)]
     qg = b[B_C + C_RREST] if rest else b[B_C + C_QG]
     propagate_upper(b, qg, b[B_C + C_QB], b[B_C + C_QA], dt)
 
@@ -120,8 +95,8 @@ def unpack_full(p, k, b, o):
     for i in range(NX):
         for j in range(i, NX):
             v = p[k, packed(i, j)]
-            b[o + 8 * i + j] = v
-            b[o + 8 * j + i] = v
+            b[o + NX * i + j] = v
+            b[o + NX * j + i] = v
 
 
 @part
@@ -134,19 +109,19 @@ def prior_ldl(b):
     one division and two multiply-adds.
     """
     for j in range(NX):
-        d = b[S_P + 9 * j]
+        d = b[S_P + (NX + 1) * j]
         for m in range(j):  # d_j = a_jj - Σ l_jm (l_jm d_m)
-            d = fma(-b[Z_L + 8 * j + m], b[Z_L + 8 * m + j], d)
+            d = fma(-b[Z_L + NX * j + m], b[Z_L + NX * m + j], d)
         if not d > 0.0:
             return False
         inv = 1.0 / d
-        b[Z_L + 9 * j] = inv
+        b[Z_L + (NX + 1) * j] = inv
         for i in range(j + 1, NX):
-            v = b[S_P + 8 * j + i]  # a_ij from the upper triangle
+            v = b[S_P + NX * j + i]  # a_ij from the upper triangle
             for m in range(j):  # v_ij = a_ij - Σ l_im (l_jm d_m)
-                v = fma(-b[Z_L + 8 * i + m], b[Z_L + 8 * m + j], v)
-            b[Z_L + 8 * j + i] = v  # l_ij d_j
-            b[Z_L + 8 * i + j] = v * inv
+                v = fma(-b[Z_L + NX * i + m], b[Z_L + NX * m + j], v)
+            b[Z_L + NX * j + i] = v  # l_ij d_j
+            b[Z_L + NX * i + j] = v * inv
     return True
 
 
@@ -260,15 +235,15 @@ def rts_gain(b):
     in registers); no division.
     """
     for a in range(NX):
-        y = row8(b, Z_G + 8 * a)
+        y = row8(b, Z_G + NX * a)
         for m in range(a):
-            y = row8_sub(y, b[Z_L + 8 * a + m], b, Z_G + 8 * m)
-        store_row8(b, Z_G + 8 * a, y)
+            y = row8_sub(y, b[Z_L + NX * a + m], b, Z_G + NX * m)
+        store_row8(b, Z_G + NX * a, y)
     for a in range(NX - 1, -1, -1):
-        y = scaled8(row8(b, Z_G + 8 * a), b[Z_L + 9 * a])
+        y = scaled8(row8(b, Z_G + NX * a), b[Z_L + (NX + 1) * a])
         for m in range(a + 1, NX):
-            y = row8_sub(y, b[Z_L + 8 * m + a], b, Z_G + 8 * m)
-        store_row8(b, Z_G + 8 * a, y)
+            y = row8_sub(y, b[Z_L + NX * m + a], b, Z_G + NX * m)
+        store_row8(b, Z_G + NX * a, y)
 
 
 @part
@@ -305,7 +280,7 @@ def apply_correction(b, xf, k):
     """
     c = row8_add_scaled(row8_of(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), b[Z_DL], b, Z_G)
     for m in range(1, NX):
-        c = row8_add_scaled(c, b[Z_DL + m], b, Z_G + 8 * m)
+        c = row8_add_scaled(c, b[Z_DL + m], b, Z_G + NX * m)
     store_row8(b, Z_C, c)
     for a in range(NS):
         b[Z_XS + a] = xf[k, a]
@@ -327,46 +302,37 @@ def rts_covariance(b, pf, k):
     """
     for i in range(NX):
         for j in range(i, NX):
-            v = b[Z_PS + 8 * i + j] - b[S_P + 8 * i + j]
-            b[Z_D + 8 * i + j] = v
-            b[Z_D + 8 * j + i] = v
+            v = b[Z_PS + NX * i + j] - b[S_P + NX * i + j]
+            b[Z_D + NX * i + j] = v
+            b[Z_D + NX * j + i] = v
     zero = row8_of(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for a in range(NX):  # T = D Cᵀ
         t = zero
         for m in range(NX):
-            t = row8_add(t, b[Z_D + 8 * a + m], b, Z_G + 8 * m)
-        store_row8(b, Z_T + 8 * a, t)
+            t = row8_add(t, b[Z_D + NX * a + m], b, Z_G + NX * m)
+        store_row8(b, Z_T + NX * a, t)
     for a in range(4):  # P^s = P⁺ + C T (C = Z_Gᵀ): rows 0-3 whole
         t = packed_row(pf, k, a)
         for m in range(NX):
-            t = row8_add(t, b[Z_G + 8 * m + a], b, Z_T + 8 * m)
-        store_row8(b, Z_PS + 8 * a, t)
+            t = row8_add(t, b[Z_G + NX * m + a], b, Z_T + NX * m)
+        store_row8(b, Z_PS + NX * a, t)
     for a in range(4, NX):  # rows 4-7: the upper triangle lies in columns 4-7
         u = packed_row(pf, k, a)[1]  # columns 4-7
         for m in range(NX):
-            u = v4_fma(b[Z_G + 8 * m + a], v4_load(b, Z_T + 8 * m + 4), u)
-        v4_store(b, Z_PS + 8 * a + 4, u)
+            u = v4_fma(b[Z_G + NX * m + a], v4_load(b, Z_T + NX * m + 4), u)
+        v4_store(b, Z_PS + NX * a + 4, u)
 
 
 @part
-def write_smoothed(b, q_out, d_out, k):
-    """Smoothed quaternion, bias, σ and velocity (``Z_XS``, ``Z_PS``) into row ``k``."""
-    for a in range(4):
-        q_out[k, a] = b[Z_XS + S_Q + a]
-    for a in range(3):
-        d_out[k, D_BIAS + a] = b[Z_XS + S_B + a]
-        d_out[k, D_SIG + a] = math.sqrt(max(b[Z_PS + 9 * a], 0.0))
-    d_out[k, D_VEL] = b[Z_XS + S_V]
-    d_out[k, D_VEL + 1] = b[Z_XS + S_V + 1]
-
-
-@part
-def smooth_step(b, acc, dt, xp, xf, pf, rest, k):
+def smooth_step(b, ax, ay, az, dt, xp, xf, pf, rest, k):
     r"""One RTS step from :math:`k+1` to :math:`k` on the buffer (``Z_XS``, ``Z_PS``).
 
-    A prior that is not positive definite (degenerate) keeps the filtered estimate.
+    ``k`` indexes the rows of ``xp`` (prior of :math:`k+1` at ``k + 1``), ``xf``, ``pf``;
+    ``ax, ay, az`` (m/s²) and ``dt`` (s) are the inputs of sample :math:`k+1`, ``rest`` the
+    rest flag of sample :math:`k`. A prior that is not positive definite (degenerate)
+    keeps the filtered estimate (and leaves the correction at ``Z_C`` zero).
     """
-    prior_from_posterior(b, xp, pf, acc, dt, rest, k)
+    prior_from_posterior(b, xp, pf, ax, ay, az, dt, rest, k)
     positive = prior_ldl(b)
     # independent of the factor: runs while its chain of divisions does
     transition_times_posterior(b, pf, k, dt)
@@ -374,30 +340,10 @@ def smooth_step(b, acc, dt, xp, xf, pf, rest, k):
     if not positive:
         for a in range(NS):
             b[Z_XS + a] = xf[k, a]
+        for a in range(NX):
+            b[Z_C + a] = 0.0
         unpack_full(pf, k, b, Z_PS)
         return
     rts_gain(b)
     apply_correction(b, xf, k)
     rts_covariance(b, pf, k)
-
-
-@kernel
-def smooth(c, acc, dt, xp, xf, pf, q_out, d_out):
-    """RTS backward pass; writes smoothed ``q_out`` (N, 4) and bias/sigma/velocity in ``d_out``.
-
-    ``c`` the coefficients, ``acc`` (N, 3) and ``dt`` (N,) the forward pass's inputs, ``d_out``
-    its diagnostics (the rest flags select the process noise of each recomputed prior). All
-    of the step works on one buffer at constant offsets (``Z_*``): no aliasing for LLVM to
-    fear, so the rows of the 8×8 products stay in registers.
-    """
-    n = xf.shape[0]
-    b = np.zeros(SMOOTH_BUFFER_SIZE)
-    for a in range(N_COEF):
-        b[B_C + a] = c[a]
-    for a in range(NS):
-        b[Z_XS + a] = xf[n - 1, a]
-    unpack_full(pf, n - 1, b, Z_PS)
-    write_smoothed(b, q_out, d_out, n - 1)
-    for k in range(n - 2, -1, -1):
-        smooth_step(b, acc, dt[k + 1], xp, xf, pf, d_out[k, D_REST] != 0.0, k)
-        write_smoothed(b, q_out, d_out, k)
