@@ -202,3 +202,22 @@ def test_guard_limits_an_inconsistent_heading_correction(sim):
     moved_g = errors_deg(q_g, fwd.quat)["heading"]
     assert np.all(moved_g[guarded] <= moved_free[guarded] + 1e-9)
     assert moved_g[guarded].mean() < moved_free[guarded].mean()
+
+
+@pytest.mark.broad
+@pytest.mark.parametrize("trial", ["26_disturbed_phone_vibration_A.mat",
+                                   "30_disturbed_stationary_magnet_C.hdf5"])
+def test_broad_smoother_not_worse_than_its_forward_pass(broad_dir, trial):
+    """On the two dev trials where the plain RTS pass was worse than ``mekf`` (2.04° vs
+    1.73°, 2.50° vs 1.70°: a magnetometer error correlated in time), the guarded smoother
+    is within 0.1° of it. All 12 trials: ``benchmarks/smoother_check.py``."""
+    from ahrskit.io import load
+    from ahrskit.metrics import broad_errors
+
+    rec = load(broad_dir / trial)
+    fwd = ahrskit.estimate(rec, method="mekf")
+    smo = ahrskit.estimate(rec, method="mekf-smoother")
+    e_f = broad_errors(fwd.quat, rec.quat_ref, rec.movement)["total_deg"]
+    e_s = broad_errors(smo.quat, rec.quat_ref, rec.movement)["total_deg"]
+    assert e_s <= e_f + 0.1, (e_s, e_f)
+    assert smo.diagnostics["smooth_guarded"][rec.movement].mean() > 0.5
