@@ -20,7 +20,7 @@ The gyro bias is smoothed with the attitude, so a bias learned late (at a final 
 corrects the beginning; an external acceleration or a magnetic disturbance is bridged
 from both sides by the gyro. The backward pass replays the forward pass segment by segment
 from marks the forward pass left (:mod:`.mekf.smoother_kernels`), so it holds the forward
-states of one segment only: memory is the outputs' (about 150 bytes a sample), time two
+states of one segment only: memory is the outputs' (about 170 bytes a sample), time two
 forward passes and one backward pass; each prior covariance is recomputed from its
 posterior, bit for bit as the forward pass did.
 
