@@ -411,32 +411,43 @@ def test_six_d_heading_is_gyro_only():
     assert errors_deg(est.quat, q)["total"].max() < 0.2
 
 
-def test_nees_is_consistent():
-    """Attitude NEES over Monte-Carlo runs of the filter's own model is χ²-consistent.
+#: ``mekf``'s parameters matching :func:`model_run`'s truth.
+MODEL_PARAMS = {"gyr_noise_rad_s_sqrt_hz": 0.01, "vel_noise_m_s_sqrt_hz": 0.02,
+                "acc_noise_m_s2_sqrt_hz": 0.01, "mag_noise_ut_sqrt_hz": 0.2,
+                "gyr_bias_rw_rad_s2_sqrt_hz": 1e-6, "mag_norm_th": 0.5,
+                "gyr_bias_init_rad_s": 1e-3, "rest_gyr_th_rad_s": 1e-9}
 
-    Truth follows the model exactly: white gyro noise, white accelerometer noise, and a
-    velocity that is white with the density the filter assumes (so the "velocity ≈ 0"
-    measurement is exactly as noisy as modelled).
+
+def model_run(rng, n, dt):
+    """Truth (N, 4) and readings of a run that follows the filter's model exactly.
+
+    White gyro noise, white accelerometer noise, and a velocity that is white with the
+    density the filter assumes (so the "velocity ≈ 0" measurement is exactly as noisy as
+    modelled); parameters :data:`MODEL_PARAMS`.
     """
-    params = make_params(get_method("mekf"), gyr_noise_rad_s_sqrt_hz=0.01,
-                         vel_noise_m_s_sqrt_hz=0.02, acc_noise_m_s2_sqrt_hz=0.01,
-                         mag_noise_ut_sqrt_hz=0.2, gyr_bias_rw_rad_s2_sqrt_hz=1e-6, mag_norm_th=0.5,
-                         gyr_bias_init_rad_s=1e-3, rest_gyr_th_rad_s=1e-9)
+    omega = smooth_rates(rng, n, dt, amp_rad_s=0.5)
+    q = integrate(omega, dt)
+    vel = 0.02 / math.sqrt(dt) * rng.standard_normal((n, 3))
+    vel[:, 2] = 0.0
+    a_ext = np.zeros((n, 3))
+    a_ext[1:] = np.diff(vel, axis=0) / dt
+    bias = 1e-3 * rng.standard_normal(3)
+    gyr, acc, mag = measure(rng, q, omega, bias=bias, gyr_noise=0.01, acc_noise=0.01,
+                            mag_noise=0.2, a_ext=a_ext, dt=dt)
+    return q, gyr, acc, mag
+
+
+def test_nees_is_consistent():
+    """Attitude NEES over Monte-Carlo runs of the filter's own model (:func:`model_run`) is
+    χ²-consistent."""
+    params = make_params(get_method("mekf"), **MODEL_PARAMS)
     rng = np.random.default_rng(11)
     dt = 0.01
     n = 1500
     runs = 40
     nees = []
     for _ in range(runs):
-        omega = smooth_rates(rng, n, dt, amp_rad_s=0.5)
-        q = integrate(omega, dt)
-        vel = 0.02 / math.sqrt(dt) * rng.standard_normal((n, 3))
-        vel[:, 2] = 0.0
-        a_ext = np.zeros((n, 3))
-        a_ext[1:] = np.diff(vel, axis=0) / dt
-        bias = 1e-3 * rng.standard_normal(3)
-        gyr, acc, mag = measure(rng, q, omega, bias=bias, gyr_noise=0.01, acc_noise=0.01,
-                                mag_noise=0.2, a_ext=a_ext, dt=dt)
+        q, gyr, acc, mag = model_run(rng, n, dt)
         state = mekf.initial_state()
         quat = np.empty((n, 4))
         mekf.run(state, mekf.coefficients(params), gyr, acc, mag, True, np.full(n, dt), quat,

@@ -10,7 +10,7 @@ import pytest
 import ahrskit
 from ahrskit import quaternion as Q
 from ahrskit.filters import get_method, make_params, mekf_smoother
-from tests.test_mekf import errors_deg, integrate, measure, smooth_rates
+from tests.test_mekf import MODEL_PARAMS, errors_deg, integrate, measure, model_run, smooth_rates
 
 
 @pytest.fixture(scope="module")
@@ -150,25 +150,14 @@ def test_smoothed_nees_is_consistent():
     T has mean 1 (χ²(1)) and is rarely beyond the 3σ limit."""
     from scipy import stats
 
-    params = make_params(get_method("mekf"), gyr_noise_rad_s_sqrt_hz=0.01,
-                         vel_noise_m_s_sqrt_hz=0.02, acc_noise_m_s2_sqrt_hz=0.01,
-                         mag_noise_ut_sqrt_hz=0.2, gyr_bias_rw_rad_s2_sqrt_hz=1e-6,
-                         mag_norm_th=0.5, gyr_bias_init_rad_s=1e-3, rest_gyr_th_rad_s=1e-9)
+    params = make_params(get_method("mekf"), **MODEL_PARAMS)
     rng = np.random.default_rng(12)
     dt, n, runs = 0.01, 1500, 40
     at = (n // 10, n // 2)
     nees = np.zeros((len(at), 3))
     t_all = []
     for _ in range(runs):
-        omega = smooth_rates(rng, n, dt, amp_rad_s=0.5)
-        q = integrate(omega, dt)
-        vel = 0.02 / math.sqrt(dt) * rng.standard_normal((n, 3))
-        vel[:, 2] = 0.0
-        a_ext = np.zeros((n, 3))
-        a_ext[1:] = np.diff(vel, axis=0) / dt
-        gyr, acc, mag = measure(rng, q, omega, bias=1e-3 * rng.standard_normal(3),
-                                gyr_noise=0.01, acc_noise=0.01, mag_noise=0.2, a_ext=a_ext,
-                                dt=dt)
+        q, gyr, acc, mag = model_run(rng, n, dt)
         q_s, d, t_stat = _kernel_pass(gyr, acc, mag, dt, params)
         for r, k in enumerate(at):
             e = Q.multiply(q[k], Q.conjugate(q_s[k]))  # earth-frame error exp(δθ)
