@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import warnings
 from pathlib import Path
 from unittest import mock
 
@@ -54,6 +55,7 @@ def trace(rec, blocks: int = 40) -> None:
           "| σ_ψ fwd | innov | abs(m) µT |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     mv = rec.movement if rec.movement is not None else np.ones(len(rec), bool)
+    warnings.simplefilter("ignore", RuntimeWarning)  # blocks without reference: NaN
     for sl in np.array_split(np.arange(len(rec)), blocks):
         innov = d["innov_mag"][sl]
         print(f"| {rec.time_s[sl[0]]:.0f} | {mv[sl].mean():.1f} | {d['rest'][sl].mean():.1f} "
