@@ -365,8 +365,10 @@ def test_magnetic_disturbance_flag_and_decoupling():
     offset[magnet] = [30.0, -20.0, 10.0]
     gyr, acc, mag = measure(rng, q, omega, dt=dt, gyr_noise=2e-4, acc_noise=2e-3,
                             mag_noise=0.05)
-    clean = run(gyr, acc, mag, dt)
-    est = run(gyr, acc, mag + offset, dt)
+    # a magnet carried with the sensor under rotation is now estimated as hard iron and the
+    # field used again (tests/test_mekf_hard_iron.py); the detector alone is checked here
+    clean = run(gyr, acc, mag, dt, mag_offset_online=False)
+    est = run(gyr, acc, mag + offset, dt, mag_offset_online=False)
     dist = est.diagnostics["mag_disturbed"]
     assert dist[magnet].mean() > 0.95
     assert not dist[(t > 5.0) & (t < 40.0)].any()

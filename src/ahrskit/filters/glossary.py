@@ -33,6 +33,8 @@ GLOSSARY: dict[str, Term] = {
     "velocity": Term("m/s", (2,), "horizontal pseudo-velocity (east, north)"),
     "innov_mag": Term("rad", (), "heading innovation of the magnetometer (NaN when not used)"),
     "mag_ref": Term("µT, rad", (2,), "reference field norm and dip"),
+    "mag_offset": Term("µT", (3,), "hard-iron offset subtracted from the magnetometer"),
+    "mag_offset_sigma": Term("µT", (), "largest 1-σ of the online hard-iron estimate"),
     "delta": Term("rad", (), "heading offset between the 9-D and the 6-D estimate (vqf)"),
     "acc_error_deg": Term("deg", (), "angle between measured and predicted gravity (Fusion)"),
     "mag_error_deg": Term("deg", (), "angle between measured and predicted field (Fusion)"),

@@ -86,8 +86,14 @@ case (a call-free atan2 for the dip, series for the small rotations and the head
 innovation) and takes a few square roots; the kernels keep state, coefficients and scratch
 in one buffer (:mod:`.layout`) and allocate nothing in the loop (docs/mekf-speed.md).
 
+Hard iron: a magnet attached to the sensor (a moved offset) is estimated online by a small
+Kalman filter beside the EKF (:mod:`.hard_iron`), so that a field consistent again around a
+new offset is used again; the heading update and the disturbance detector see
+:math:`m - o`.
+
 The package: :mod:`.params`, :mod:`.layout`, :mod:`.geometry` (rotations, the heading),
-:mod:`.covariance` (propagation, scalar updates), :mod:`.step` (one sample, the batch loop),
+:mod:`.covariance` (propagation, scalar updates), :mod:`.hard_iron` (the online offset),
+:mod:`.step` (one sample, the batch loop),
 :mod:`.stream_kernels` and :mod:`.stream` (one sample per call), :mod:`.smoother_kernels`
 (``mekf-smoother``).
 
@@ -98,7 +104,9 @@ attitude error (x, y: inclination about east and north; z: heading); ``rest`` (N
 ``acc_rejected`` (N,) bool (velocity beyond ``vel_ref_m_s``, update down-weighted);
 ``mag_disturbed`` (N,) bool (always False without magnetometer); ``velocity`` (N, 2) m/s,
 the horizontal pseudo-velocity; ``innov_mag`` (N,) rad, heading innovation (NaN when not
-used); ``mag_ref`` (N, 2), the reference field norm (µT) and dip (rad).
+used); ``mag_ref`` (N, 2), the reference field norm (µT) and dip (rad); ``mag_offset``
+(N, 3) µT, the hard-iron offset subtracted from the magnetometer; ``mag_offset_sigma`` (N,)
+µT, the largest 1-σ of its online estimate.
 """
 
 from __future__ import annotations

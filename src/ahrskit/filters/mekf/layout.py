@@ -35,9 +35,22 @@ STATE = Layout(
     Slot("mag_cand_dip", 1, "rad", "candidate new field dip"),
     Slot("mag_cand_time", 1, "s", "turning time the candidate has been steady"),
     Slot("mag_undisturbed_time", 1, "s", "time the field has agreed with the reference"),
+    Slot("mag_field_earth", 3, "µT", "hard-iron filter: field h in the earth frame"),
+    Slot("mag_offset_estimate", 3, "µT", "hard-iron filter: offset o, sensor frame"),
+    Slot("mag_offset_cov", 36, "µT²", "hard-iron filter: covariance of (h, o), row-major",
+         shape=(6, 6)),
+    Slot("mag_offset", 3, "µT", "offset subtracted from the magnetometer (converged o)"),
+    Slot("mag_offset_nis", 1, "1", "low-passed normalised innovation squared of (h, o)"),
+    Slot("mag_offset_clock", 1, "s", "time since the last hard-iron update"),
+    Slot("mag_offset_started", 1, "bool", "set by the first magnetometer sample"),
+    Slot("mag_offset_mode", 1, "1", "0 calibration's offset, 1 the same but re-opened, 2 estimate"),
+    Slot("mag_offset_dev_raw", 1, "µT²", "low-passed squared deviation of m from the reference"),
+    Slot("mag_offset_dev_est", 1, "µT²", "the same for m minus the estimated offset"),
 )
 (S_Q, S_B, S_V, S_P, S_INIT, S_LPG, S_LPA, S_REST_T, S_MREF_N, S_MREF_D, S_MCAND_N, S_MCAND_D,
- S_MCAND_T, S_MUND_T) = (STATE[n] for n in STATE.names())
+ S_MCAND_T, S_MUND_T, S_HX, S_HO, S_HP, S_OUSED, S_HNIS, S_HCLK, S_HSTART,
+ S_HMODE, S_HLPRAW, S_HLPEST) = (
+    STATE[n] for n in STATE.names())
 STATE_SIZE = STATE.size
 
 #: Coefficients (physical values in the forms the kernel uses; Δt enters per step), from
@@ -67,10 +80,22 @@ COEFFICIENTS = Layout(
     Slot("mag_disturbed_factor", 1, "1", "factor on σ_m while disturbed"),
     Slot("mag_dist_time", 1, "s", "τ_d, correlation time of small disturbances"),
     Slot("mag_tilt_coupling", 1, "bool", "full heading Jacobian"),
+    Slot("mag_offset_online", 1, "bool", "estimate the hard iron online"),
+    Slot("mag_offset_p0", 1, "µT²", "prior variance of the offset (per axis)"),
+    Slot("mag_offset_q", 1, "µT²/s", "offset random-walk density squared"),
+    Slot("mag_field_q", 1, "µT²/s", "earth-frame field random-walk density squared"),
+    Slot("mag_offset_r", 1, "µT²", "magnetometer variance per axis in the offset filter"),
+    Slot("mag_offset_period", 1, "s", "period of the offset filter's updates"),
+    Slot("mag_offset_jump", 1, "µT²", "variance added when the offset is re-opened"),
+    Slot("mag_offset_nis_th", 1, "1", "low-passed NIS that re-opens the offset"),
+    Slot("mag_offset_nis_tau", 1, "s", "time constant of the NIS low-pass"),
+    Slot("mag_offset_accept", 1, "µT²", "offset variance below which it is used"),
+    Slot("mag_offset_agree", 1, "s", "time constant of the deviations that switch the offset"),
 )
 (C_QG, C_QB, C_B0, C_QA, C_RV, C_VREF2, C_RM, C_MNORM, C_MDIP, C_MREFTAU, C_MNEW, C_MNEWGYR,
  C_MMINU, C_RGYR, C_RACC, C_RMIN, C_RTAU, C_RREST, C_P0T, C_P0H, C_P0V, C_MDISTF, C_MDT,
- C_MTILT) = (COEFFICIENTS[n] for n in COEFFICIENTS.names())
+ C_MTILT, C_ONLINE, C_OP0, C_OQ, C_OQH, C_OR, C_OPER, C_OJUMP, C_ONIS, C_ONISTAU,
+ C_OACC, C_OAGREE) = (COEFFICIENTS[n] for n in COEFFICIENTS.names())
 N_COEF = COEFFICIENTS.size
 
 #: Per-sample diagnostics (``Estimate.diagnostics``; names from the glossary).
@@ -83,8 +108,10 @@ DIAGNOSTICS = Layout(
     Slot("velocity", 2, "m/s", "horizontal pseudo-velocity (east, north)"),
     Slot("innov_mag", 1, "rad", "heading innovation (NaN when not used)"),
     Slot("mag_ref", 2, "µT, rad", "reference field norm and dip"),
+    Slot("mag_offset", 3, "µT", "hard-iron offset subtracted from the magnetometer"),
+    Slot("mag_offset_sigma", 1, "µT", "largest 1-σ of the online offset estimate"),
 )
-D_BIAS, D_SIG, D_REST, D_ACCREJ, D_MAGDIST, D_VEL, D_INNM, D_MREF = (
+D_BIAS, D_SIG, D_REST, D_ACCREJ, D_MAGDIST, D_VEL, D_INNM, D_MREF, D_MOFF, D_MOFFSIG = (
     DIAGNOSTICS[n] for n in DIAGNOSTICS.names())
 DIAG_SIZE = DIAGNOSTICS.size
 
@@ -102,6 +129,7 @@ BUFFER = Layout(
     Slot("prop_x", 9, "", "propagation scratch A + M Bᵀ"),
     Slot("prop_y", 9, "", "propagation scratch B + M D"),
     Slot("prop_zc", 6, "", "propagation scratch C + M E"),
+    Slot("offset_col", 6, "µT²", "hard-iron filter scratch: column P Hᵀ"),
     Slot("period_dt", 1, "s", "Δt the next five slots were computed for (0: not yet)"),
     Slot("gain_rest", 1, "1", "rest detector low-pass gain Δt/(τ + Δt)"),
     Slot("gain_mag_ref", 1, "1", "reference field low-pass gain"),
@@ -113,9 +141,9 @@ BUFFER = Layout(
     Slot("diag_out", DIAG_SIZE, "", "output of this step, diagnostics (after quat_out)"),
     Slot("pool_row", 1, "1", "rows of the streaming output pool filled (_jit.pool_append)"),
 )
-B_C, W_R, W_AE, W_TURN, W_Z, W_DX, W_COL, W_X, W_Y, W_ZC, W_DT = (BUFFER[n] for n in (
-    "coefficients", "rotation", "acc_earth", "turn_rate", "heading_z", "dx", "col", "prop_x",
-    "prop_y", "prop_zc", "period_dt"))
+B_C, W_R, W_AE, W_TURN, W_Z, W_DX, W_COL, W_X, W_Y, W_ZC, W_OCOL, W_DT = (
+    BUFFER[n] for n in ("coefficients", "rotation", "acc_earth", "turn_rate", "heading_z", "dx",
+                        "col", "prop_x", "prop_y", "prop_zc", "offset_col", "period_dt"))
 W_A_REST, W_A_MREF, W_A_MCAND, W_RV, W_RB = (BUFFER[n] for n in (
     "gain_rest", "gain_mag_ref", "gain_mag_cand", "r_vel", "r_bias"))
 B_W = W_R

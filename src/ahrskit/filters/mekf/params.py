@@ -94,6 +94,31 @@ class MekfParams:
         1-σ of the initial heading (from one magnetometer sample), rad.
     init_vel_sigma_m_s : float
         1-σ of the initial velocity, m/s.
+    mag_offset_online : bool
+        Estimate the magnetometer's hard-iron offset online (:mod:`.hard_iron`).
+    mag_offset_init_ut : float
+        1-σ of the offset left after calibration (the prior; its mean is 0), µT.
+    mag_offset_rw_ut_sqrt_hz : float
+        Random-walk density of the offset, µT/√Hz.
+    mag_field_rw_ut_sqrt_hz : float
+        Random-walk density of the earth-frame field the offset filter sees (an
+        inhomogeneous room, the heading corrections), µT/√Hz.
+    mag_offset_noise_ut : float
+        1-σ of one magnetometer axis as a measurement of the offset filter, µT.
+    mag_offset_period_s : float
+        Period of the offset filter's updates, s.
+    mag_offset_jump_ut : float
+        1-σ added to the offset (and the field) when the estimate is re-opened, µT.
+    mag_offset_nis_th : float
+        Low-passed normalised innovation squared (3 degrees of freedom) that re-opens it.
+    mag_offset_nis_tau_s : float
+        Time constant of that low-pass, s.
+    mag_offset_accept_ut : float
+        The estimate is subtracted while every 1-σ of the offset is below this, µT.
+    mag_offset_agree_time_s : float
+        Time constant of the low-passed squared deviations from the reference field of
+        :math:`m` and of :math:`m - o` that choose between the calibration's offset and
+        the estimate (four times better wins), s.
     """
 
     gyr_noise_rad_s_sqrt_hz: float = 0.0015
@@ -120,6 +145,17 @@ class MekfParams:
     init_tilt_sigma_rad: float = 0.05
     init_heading_sigma_rad: float = 0.2
     init_vel_sigma_m_s: float = 0.1
+    mag_offset_online: bool = True
+    mag_offset_init_ut: float = 0.3
+    mag_offset_rw_ut_sqrt_hz: float = 0.01
+    mag_field_rw_ut_sqrt_hz: float = 0.025
+    mag_offset_noise_ut: float = 1.0
+    mag_offset_period_s: float = 0.02
+    mag_offset_jump_ut: float = 50.0
+    mag_offset_nis_th: float = 12.0
+    mag_offset_nis_tau_s: float = 1.0
+    mag_offset_accept_ut: float = 1.0
+    mag_offset_agree_time_s: float = 0.5
 
     def validate(self) -> None:
         """Raise ``ValueError`` for a non-positive or non-finite value."""
@@ -138,6 +174,10 @@ class MekfParams:
 #:     --param mag_dip_th_rad=0.1:0.5 --param mag_norm_th=0.05:0.2
 #: Checked: that command's first sweep returns exactly these values (1.4973°); its refinement
 #: gains 0.004° (1.4930°, tuned/mekf.broad.json), left out as within the noise of 12 trials.
+#: The hard-iron defaults (mag_offset_*, mag_field_rw): physical guesses (a calibrated
+#: magnetometer's residual offset 0.3 µT, its per-axis noise 1 µT, an earth-frame field
+#: that wanders 0.025 µT/√s), then the one choice the dev trials could inform,
+#: mag_offset_agree_time_s, taken in the middle of its flat range 0.25–0.7 s (docs/mekf.md).
 DEFAULT = MekfParams()
 PRESETS = {"default": DEFAULT}
 #: ``mekf-6d`` is scored on inclination only (mean 0.647°, vqf 6-D 0.655°): a slower tilt
@@ -168,6 +208,13 @@ def coefficients(params: MekfParams) -> NDArray[np.float64]:
         "p0_tilt": p.init_tilt_sigma_rad**2, "p0_heading": p.init_heading_sigma_rad**2,
         "p0_vel": p.init_vel_sigma_m_s**2, "mag_disturbed_factor": p.mag_disturbed_noise_factor,
         "mag_dist_time": p.mag_dist_time_s, "mag_tilt_coupling": p.mag_tilt_coupling,
+        "mag_offset_online": p.mag_offset_online, "mag_offset_p0": p.mag_offset_init_ut**2,
+        "mag_offset_q": p.mag_offset_rw_ut_sqrt_hz**2,
+        "mag_field_q": p.mag_field_rw_ut_sqrt_hz**2, "mag_offset_r": p.mag_offset_noise_ut**2,
+        "mag_offset_period": p.mag_offset_period_s, "mag_offset_jump": p.mag_offset_jump_ut**2,
+        "mag_offset_nis_th": p.mag_offset_nis_th, "mag_offset_nis_tau": p.mag_offset_nis_tau_s,
+        "mag_offset_accept": p.mag_offset_accept_ut**2,
+        "mag_offset_agree": p.mag_offset_agree_time_s,
     })
 
 

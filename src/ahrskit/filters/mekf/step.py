@@ -19,6 +19,7 @@ from ahrskit.filters.mekf.geometry import (
     rotation_into,
     rotvec_mul,
 )
+from ahrskit.filters.mekf.hard_iron import offset_step
 from ahrskit.filters.mekf.layout import (
     B_C,
     B_D,
@@ -53,6 +54,8 @@ from ahrskit.filters.mekf.layout import (
     D_BIAS,
     D_INNM,
     D_MAGDIST,
+    D_MOFF,
+    D_MOFFSIG,
     D_MREF,
     D_REST,
     D_SIG,
@@ -64,6 +67,7 @@ from ahrskit.filters.mekf.layout import (
     NS,
     NX,
     S_B,
+    S_HP,
     S_INIT,
     S_LPA,
     S_LPG,
@@ -73,6 +77,7 @@ from ahrskit.filters.mekf.layout import (
     S_MREF_D,
     S_MREF_N,
     S_MUND_T,
+    S_OUSED,
     S_P,
     S_Q,
     S_REST_T,
@@ -267,8 +272,9 @@ def correct(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     disturbed = False
     innov = math.nan
     if has_mag:
+        offset_step(b, mx, my, mz, dt)
         z = W_Z
-        heading_into(b, W_R, mx, my, mz, b, z)
+        heading_into(b, W_R, mx - b[S_OUSED], my - b[S_OUSED + 1], mz - b[S_OUSED + 2], b, z)
         dn = b[z + 1] - b[S_MREF_N]
         dd = (b[z + 2] - b[S_MREF_D]) * b[z + 1]
         disturbed = not mag_gate(b, b[z + 1], b[z + 2], b[W_TURN], dt)
@@ -304,6 +310,9 @@ def write_outputs(b, rest, acc_rejected, disturbed, innov, has_mag):
     b[B_D + D_INNM] = innov
     b[B_D + D_MREF] = b[S_MREF_N] if has_mag else math.nan
     b[B_D + D_MREF + 1] = b[S_MREF_D] if has_mag else math.nan
+    for i in range(3):
+        b[B_D + D_MOFF + i] = b[S_OUSED + i]
+    b[B_D + D_MOFFSIG] = math.sqrt(max(b[S_HP + 21], b[S_HP + 28], b[S_HP + 35], 0.0))
 
 
 @kernel
