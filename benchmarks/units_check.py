@@ -4,8 +4,9 @@
 
 For each trial: the median ratio of the gyro's rotation to the accelerometer's change of
 gravity direction (turning windows used), the gyro's noise density (°/s/√Hz) and mean rate
-across gravity (rad/s) while the accelerometer shows the device still (windows used), in
-rad/s over the whole trial and for its first 35 s in °/s, and the time of one comparison.
+across gravity (rad/s) while the accelerometer shows the device still (windows used), the
+still wobble ratio (windows used; see ahrskit.unit_physics), in rad/s over the whole trial
+and for its first 35 s in °/s, and the time of one comparison.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import time
 from pathlib import Path
 
 from ahrskit.io import load
-from ahrskit.validation import compare_gyro_with_gravity
+from ahrskit.unit_physics import compare_gyro_with_gravity
 
 DEFAULT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "broad"
 
@@ -24,13 +25,14 @@ DEFAULT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "broa
 def _row(c) -> str:
     noise = math.degrees(c.still_noise_rad_s_sqrt_hz)
     drift = c.still_drift_rad_s
-    return f"{c.ratio:7.3f} ({c.n_turning:3d}) {noise:8.4f} {drift:7.4f} ({c.n_still:3d})"
+    return (f"{c.ratio:7.3f} ({c.n_turning:3d}) {noise:8.4f} {drift:7.4f} ({c.n_still:3d}) "
+            f"{c.still_wobble_ratio:6.3f} ({c.n_wobble:3d})")
 
 
 def main(folder: Path) -> None:
     print(
-        f"{'trial':40s} {'rad/s: ratio (n)':>16s} {'noise drift (n)':>22s} | "
-        f"{'first 35 s in °/s':>17s} {'noise drift (n)':>22s} | ms"
+        f"{'trial':40s} {'rad/s: ratio (n)':>16s} {'noise drift (n)':>22s} {'wobble (n)':>12s} | "
+        f"{'first 35 s in °/s':>17s} {'noise drift (n)':>22s} {'wobble (n)':>12s} | ms"
     )
     for path in sorted(folder.iterdir()):
         if path.suffix not in (".hdf5", ".mat"):

@@ -218,6 +218,23 @@ def test_still_recording_in_degrees_is_caught_by_its_noise(rng):
     v.check_units(noisy, acc, None, dt_s=dt)
 
 
+def test_still_recording_in_degrees_with_a_small_bias_is_caught_by_its_wobble(rng):
+    """Bias 0.05 °/s across gravity: read as rad/s 0.05 rad/s, under the drift bound 0.15 —
+    but the accelerometer does not see the wobble the gyro reports (ratio ≈ 0.4 in rad/s for
+    these noise densities, ×57.3 in °/s)."""
+    n, dt = 3000, 0.01
+    gyr = np.radians([0.04, 0.03, 0.02]) + rng.normal(0.0, np.radians(0.01) * 10.0, (n, 3))
+    acc = np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 0.03, (n, 3))
+    c = v.compare_gyro_with_gravity(gyr, acc, dt)
+    assert c.n_wobble >= 20 and 0.2 < c.still_wobble_ratio < 0.8
+    v.check_units(gyr, acc, None, dt_s=dt)
+    deg = v.compare_gyro_with_gravity(gyr * DEG_PER_RAD, acc, dt)
+    assert deg.still_drift_rad_s < v.MAX_STILL_DRIFT_RAD_S  # the drift bound alone passes it
+    assert deg.still_wobble_ratio == pytest.approx(c.still_wobble_ratio * DEG_PER_RAD, rel=1e-9)
+    with pytest.raises(ValueError, match=r"gyr looks like °/s .*wobbles across it.*π/180"):
+        v.check_units(gyr * DEG_PER_RAD, acc, None, dt_s=dt)
+
+
 def test_too_short_or_undecided_recordings_pass(rng):
     gyr, acc, _, dt = _slow_motion(rng, n=30)
     assert v.compare_gyro_with_gravity(gyr, acc, dt).n_turning == 0
@@ -240,10 +257,39 @@ def _broad_trials(broad_dir):
     return [load(p) for p in sorted(broad_dir.iterdir()) if p.suffix in (".hdf5", ".mat")]
 
 
+@pytest.fixture(scope="module")
+def broad_trials():
+    """The 12 BROAD trials, loaded once for the tests of this module that are marked broad."""
+    from tests.conftest import BROAD_DIR
+
+    return _broad_trials(BROAD_DIR)
+
+
 @pytest.mark.broad
-def test_no_real_broad_trial_in_rad_s_is_refused(broad_dir):
-    for rec in _broad_trials(broad_dir):
+def test_no_real_broad_trial_in_rad_s_is_refused(broad_trials):
+    for rec in broad_trials:
         v.check_units(rec.gyr, rec.acc, rec.mag, dt_s=1.0 / rec.rate_hz)
+        n = int(35 * rec.rate_hz)
+        v.check_units(rec.gyr[:n], rec.acc[:n], rec.mag[:n], dt_s=1.0 / rec.rate_hz)
+
+
+@pytest.mark.broad
+def test_first_35_s_of_every_broad_trial_in_degrees_raises_for_every_method(broad_trials):
+    """Trials 15, 33 and 35 start still with a gyro bias too small for the drift bound: their
+    wobble gives them away (``benchmarks/units_check.py``). ``estimate`` checks the units
+    before it runs a filter, so every method costs one check."""
+    import ahrskit
+    from ahrskit.filters import method_names
+
+    for rec in broad_trials:
+        n = int(35 * rec.rate_hz)
+        deg = rec.gyr[:n] * DEG_PER_RAD
+        if rec.name[:2] in ("15", "33", "35"):  # still: the magnitudes pass them
+            assert np.abs(deg).max() < v.MAX_GYRO_RAD_S, rec.name
+        for method in method_names():
+            with pytest.raises(ValueError, match=r"gyr looks like °/s.*multiply by π/180"):
+                ahrskit.estimate(deg, rec.acc[:n], rec.mag[:n], rate_hz=rec.rate_hz,
+                                 method=method)
 
 
 def _first_35_s_in_degrees(broad_dir):

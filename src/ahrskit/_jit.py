@@ -44,7 +44,8 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 #: Files and folders (relative to the package) holding compiled code; every module that
 #: imports this one must be among them (``tests/test_jit.py`` checks).
 KERNEL_SOURCES = ("_jit.py", "_fastmath.py", "_simd.py", "quaternion.py", "models.py",
-                  "validation.py", "filters", "calibration/allan.py", "sim/noise.py")
+                  "validation.py", "sample_validity.py", "unit_physics.py", "filters",
+                  "calibration/allan.py", "sim/noise.py")
 STAMP_NAME = "kernel-sources.sha256"
 
 
