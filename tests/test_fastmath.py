@@ -199,7 +199,7 @@ def test_fast_path_rejects_bad_samples_without_touching_the_state():
     g, a, m = _sample(0)
     est.update(g, a, m)
     before = est.get_state()
-    for bad in ({"gyr": np.array([np.nan, 0.0, 0.0])}, {"mag": np.array([0.0, np.inf, 1.0])},
+    for bad in ({"gyr": np.array([np.nan, 0.0, 0.0])}, {"acc": np.array([0.0, np.inf, 1.0])},
                 {"acc": np.zeros(4)}, {"gyr": np.zeros((1, 3))}, {"dt": -0.01},
                 {"dt": np.inf}, {"acc": "abc"}):
         args = {"gyr": g, "acc": a, "mag": m, "dt": None, **bad}

@@ -19,10 +19,16 @@ from ahrskit import quaternion, validation
 from ahrskit.conventions import Conventions
 from ahrskit.filters import get_method, make_params
 from ahrskit.filters.base import non_finite_message
+from ahrskit.fusion_inputs import (
+    apply_calibration,
+    fusable_mag,
+    fused_mag_rows,
+    prepare_samples,
+    unpack_recording,
+)
+from ahrskit.sample_validity import gyro_clipped
 from ahrskit.validation import (
-    as_samples,
     check_rate,
-    check_units,
     sample_periods,
     timestamps_s,
 )
@@ -52,6 +58,14 @@ class Estimate(quaternion.EulerViews):
         Sample times in s (from ``t_s``, or ``k / rate_hz``); None where unknown.
     declination_rad : float
         Declination applied, rad, east positive (0: headings against magnetic north).
+    mag_skipped : ndarray (N,) bool or None
+        Magnetometer samples not fused (invalid: zero, NaN, saturated, stuck, or flagged by
+        the device; see :mod:`ahrskit.sample_validity`); None when no magnetometer was
+        fused. ``mag_skipped_count`` counts them.
+    gyro_clipped : ndarray (N,) bool or None
+        Gyro samples at the configured full scale (the true rate may have been larger; see
+        :func:`ahrskit.sample_validity.gyro_clipped`); None when the range is unknown.
+        ``gyro_clipped_count`` counts them.
     """
 
     quat: NDArray[np.float64]
@@ -61,6 +75,18 @@ class Estimate(quaternion.EulerViews):
     diagnostics: dict[str, NDArray[Any]] = field(default_factory=dict)
     t_s: NDArray[np.float64] | None = None
     declination_rad: float = 0.0
+    mag_skipped: NDArray[np.bool_] | None = None
+    gyro_clipped: NDArray[np.bool_] | None = None
+
+    @property
+    def mag_skipped_count(self) -> int:
+        """How many magnetometer samples were not fused (0 without a magnetometer)."""
+        return 0 if self.mag_skipped is None else int(np.count_nonzero(self.mag_skipped))
+
+    @property
+    def gyro_clipped_count(self) -> int:
+        """How many gyro samples were at the full scale (0 when the range is unknown)."""
+        return 0 if self.gyro_clipped is None else int(np.count_nonzero(self.gyro_clipped))
 
     def __len__(self) -> int:
         return int(self.quat.shape[0])
@@ -112,31 +138,6 @@ class Estimate(quaternion.EulerViews):
         return cols
 
 
-def _prepare(gyr, acc, mag, check_unit: bool):
-    gyr = as_samples(gyr, "gyr")
-    n = gyr.shape[0]
-    acc = as_samples(acc, "acc", n)
-    mag = None if mag is None else as_samples(mag, "mag", n)
-    if check_unit:
-        check_units(gyr, acc, mag)
-    return gyr, acc, mag
-
-
-def _unpack_recording(gyr, acc, mag, rate_hz, t_s):
-    """``(gyr, acc, mag, rate_hz, t_s)``; a Recording as ``gyr`` gives its own fields."""
-    if not hasattr(gyr, "timing") or not hasattr(gyr, "acc"):
-        if acc is None:
-            raise ValueError("estimate() needs gyr and acc (or a Recording as first argument)")
-        return gyr, acc, mag, rate_hz, t_s
-    rec = gyr
-    if acc is not None or mag is not None:
-        raise ValueError("estimate(recording, ...) takes no acc/mag: the recording has them")
-    if rate_hz is None and t_s is None:
-        timing = rec.timing()
-        rate_hz, t_s = timing.get("rate_hz"), timing.get("t_s")
-    return rec.gyr, rec.acc, rec.mag, rate_hz, t_s
-
-
 def estimate(
     gyr: ArrayLike,
     acc: ArrayLike | None = None,
@@ -152,6 +153,8 @@ def estimate(
     calibration: Any = None,
     check_units: bool = True,
     diagnostics: bool = True,
+    mag_valid: ArrayLike | None = None,
+    gyro_range_rad_s: float | None = None,
     **params: Any,
 ) -> Estimate:
     """Estimate orientation for a whole recording.
@@ -165,7 +168,9 @@ def estimate(
         Specific force, m/s², sensor frame (+g on z when flat).
     mag : array (N, 3), optional
         Magnetic field, µT, sensor frame (accel/gyro axes). Without it (MPU6050) yaw is
-        integrated from the gyro alone and drifts.
+        integrated from the gyro alone and drifts. Rows that cannot be a field (zero, NaN,
+        saturated, stuck: :func:`ahrskit.sample_validity.mag_validity`) are not fused:
+        those samples get no heading update (``Estimate.mag_skipped``).
     rate_hz : float, optional
         Sample rate in Hz. Give this or ``t_s``.
     t_s : array (N,), optional
@@ -190,19 +195,27 @@ def estimate(
     diagnostics : bool
         Keep the per-sample diagnostics (default True); False returns none and needs less
         memory (the built-in forward filters: 40 bytes a sample beside the input).
+    mag_valid : array (N,) bool, optional
+        False marks magnetometer samples the device flagged (``MAG_OVERFLOW``): not fused.
+        A Recording's own ``mag_valid`` is used when this is not given.
+    gyro_range_rad_s : float, optional
+        The gyro's configured full scale, rad/s (a Recording's device range when not
+        given): samples at it are flagged (``Estimate.gyro_clipped``).
     **params
         Overrides of the preset's parameters; unknown names raise ``ValueError``.
     """
-    gyr, acc, mag, rate_hz, t_s = _unpack_recording(gyr, acc, mag, rate_hz, t_s)
+    gyr, acc, mag, rate_hz, t_s, mag_valid, gyro_range_rad_s = unpack_recording(
+        gyr, acc, mag, rate_hz, t_s, mag_valid, gyro_range_rad_s)
     spec = get_method(method)
     conv = Conventions.make(frame, declination_rad, sensor_axes)
-    gyr, acc, mag = _prepare(gyr, acc, mag, check_unit=False)
+    gyr, acc, mag, skipped = prepare_samples(gyr, acc, mag, mag_valid)
+    clipped = None if gyro_range_rad_s is None else gyro_clipped(gyr, gyro_range_rad_s)
     n = gyr.shape[0]
     dt = sample_periods(n, rate_hz, t_s)
     if check_units:
-        validation.check_units(gyr, acc, mag, dt_s=dt)
+        validation.check_units(gyr, acc, fused_mag_rows(mag, skipped), dt_s=dt)
     if calibration is not None:
-        gyr, acc, mag = _apply_calibration(calibration, gyr, acc, mag)
+        gyr, acc, mag = apply_calibration(calibration, gyr, acc, mag, skipped)
     gyr, acc, mag = conv.inputs(gyr, acc, mag)
     p = make_params(spec, preset, **params)
     options = {} if diagnostics or not spec.diagnostics_optional else {"diagnostics": False}
@@ -220,6 +233,8 @@ def estimate(
         diagnostics=diag if diagnostics else {},
         t_s=times,
         declination_rad=conv.declination_rad,
+        mag_skipped=skipped if spec.uses_mag else None,
+        gyro_clipped=clipped,
     )
 
 
@@ -233,13 +248,11 @@ def _is_f64(dtype: np.dtype) -> bool:
     return dtype is _FLOAT64 or dtype == _FLOAT64
 
 
-def _check_finite_sample(gyr: Any, acc: Any, mag: Any, dt: float) -> None:
-    """``ValueError`` (worded as by the compiled steps) for a sample with NaN/inf."""
-    total = gyr[0] + gyr[1] + gyr[2] + acc[0] + acc[1] + acc[2]
-    if mag is not None:
-        total += mag[0] + mag[1] + mag[2]
-    if not math.isfinite(total):
-        raise ValueError(non_finite_message(gyr, acc, mag, dt))
+def _check_finite_sample(gyr: Any, acc: Any, dt: float) -> None:
+    """``ValueError`` (worded as by the compiled steps) for gyr/acc with NaN/inf (a
+    magnetometer sample with NaN is no sample: not fused, no error)."""
+    if not math.isfinite(gyr[0] + gyr[1] + gyr[2] + acc[0] + acc[1] + acc[2]):
+        raise ValueError(non_finite_message(gyr, acc, None, dt))
 
 
 def _one_sample(x: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -263,12 +276,6 @@ def _positive_dt(dt: Any) -> float:
     if not 0.0 < step < math.inf:
         raise ValueError(f"dt must be positive and finite (s); got {dt!r}")
     return step
-
-
-def _apply_calibration(calibration, gyr, acc, mag):
-    from ahrskit.calibration import as_calibration
-
-    return as_calibration(calibration).apply(gyr=gyr, acc=acc, mag=mag)
 
 
 class Estimator:
@@ -374,11 +381,13 @@ class Estimator:
         if mag is not None:
             if not self._uses_mag:
                 mag = None
-            elif not (type(mag) is _NDARRAY and mag.shape == _SHAPE3 and _is_f64(mag.dtype)):
-                mag = _one_sample(mag, "mag")
+            else:
+                if not (type(mag) is _NDARRAY and mag.shape == _SHAPE3 and _is_f64(mag.dtype)):
+                    mag = _one_sample(mag, "mag")
+                mag = fusable_mag(mag)
         dt = self._dt if dt is None else _positive_dt(dt)
         if not self._checks_finite:
-            _check_finite_sample(gyr, acc, mag, dt)
+            _check_finite_sample(gyr, acc, dt)
         if self._plain:
             return self._stream_update(gyr, acc, mag, dt)
         gyr, acc, mag = self.conventions.inputs(gyr, acc, mag)
@@ -402,9 +411,10 @@ class Estimator:
 
         The compiled methods run their batch kernel from the current state: the result and
         the state after it are those of N calls of :meth:`update`, at batch speed. Invalid
-        input raises ``ValueError`` before any sample is fused.
+        input raises ``ValueError`` before any sample is fused; magnetometer rows that cannot
+        be a field are not fused (as in :func:`estimate`).
         """
-        gyr, acc, mag = _prepare(gyr, acc, mag, check_unit=False)
+        gyr, acc, mag, _ = prepare_samples(gyr, acc, mag)
         if not self._uses_mag:
             mag = None
         if not self._plain:

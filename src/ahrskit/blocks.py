@@ -25,7 +25,8 @@ from numpy.typing import NDArray
 from ahrskit.api import Estimate, Estimator
 from ahrskit.conventions import Conventions
 from ahrskit.filters import get_method, make_params
-from ahrskit.validation import as_samples, check_units, sample_periods
+from ahrskit.fusion_inputs import apply_calibration, fused_mag_rows, prepare_samples
+from ahrskit.validation import check_units, sample_periods
 
 __all__ = ["Block", "BlockRunner", "estimate_blocks"]
 
@@ -35,12 +36,14 @@ BLOCK_SAMPLES = 1_000_000
 
 @dataclass
 class Block:
-    """Samples of one block: gyr, acc (n, 3), mag (n, 3) or None, t_s (n,) s or None."""
+    """Samples of one block: gyr, acc (n, 3), mag (n, 3) or None, t_s (n,) s or None, and
+    the device's ``mag_valid`` flag (n,) bool or None (False: not fused)."""
 
     gyr: NDArray[np.float64]
     acc: NDArray[np.float64]
     mag: NDArray[np.float64] | None
     t_s: NDArray[np.float64] | None
+    mag_valid: NDArray[np.bool_] | None = None
 
 
 class _KernelStep:
@@ -129,14 +132,13 @@ class BlockRunner:
 
     def run(self, block: Block) -> Estimate:
         """Estimate one block (the next in time); ``t_s`` of the result in s."""
-        gyr = as_samples(block.gyr, "gyr")
-        acc = as_samples(block.acc, "acc", gyr.shape[0])
-        mag = None if block.mag is None else as_samples(block.mag, "mag", gyr.shape[0])
+        gyr, acc, mag, skipped = prepare_samples(block.gyr, block.acc, block.mag,
+                                                 block.mag_valid)
         dt = self._periods(block)
         if self._n == 0:
-            check_units(gyr, acc, mag, dt_s=dt)
+            check_units(gyr, acc, fused_mag_rows(mag, skipped), dt_s=dt)
         if self.calibration is not None:
-            gyr, acc, mag = self.calibration.apply(gyr=gyr, acc=acc, mag=mag)
+            gyr, acc, mag = apply_calibration(self.calibration, gyr, acc, mag, skipped)
         gyr, acc, mag = self.conventions.inputs(gyr, acc, mag)
         quat, diagnostics = self._step(gyr, acc, mag if self.spec.uses_mag else None, dt)
         n0, self._n = self._n, self._n + gyr.shape[0]
@@ -145,7 +147,8 @@ class BlockRunner:
         return Estimate(quat=self.conventions.output(quat), method=self.method,
                         params=self.params, frame=self.conventions.frame.value,
                         diagnostics=diagnostics, t_s=times,
-                        declination_rad=self.conventions.declination_rad)
+                        declination_rad=self.conventions.declination_rad,
+                        mag_skipped=skipped if self.spec.uses_mag else None)
 
 
 def estimate_blocks(blocks: Iterator[Block], **options: Any) -> Iterator[Estimate]:
@@ -203,4 +206,16 @@ def hdf5_blocks(path: Any, block_samples: int = BLOCK_SAMPLES) -> Iterator[Block
             part = slice(start, min(n, start + block_samples))
             yield Block(gyr=h5["gyr"][part], acc=h5["acc"][part],
                         mag=h5["mag"][part] if has_mag else None,
-                        t_s=h5["t_s"][part] if has_t else None)
+                        t_s=h5["t_s"][part] if has_t else None,
+                        mag_valid=_mag_valid_part(h5, part) if has_mag else None)
+
+
+def _mag_valid_part(h5: Any, part: slice) -> NDArray[np.bool_] | None:
+    """The device's magnetometer flag of a slice: ``mag_valid``, else from ``status``."""
+    from ahrskit.io.recording import mag_valid_from_status
+
+    if "mag_valid" in h5:
+        return np.asarray(h5["mag_valid"][part]).astype(bool)
+    if "status" in h5:
+        return mag_valid_from_status(h5["status"][part])
+    return None

@@ -3,6 +3,12 @@ r"""Which samples can be fused: magnetometer samples that cannot be a field, cli
 Pure masks over a recording, (N,) bool; the filters skip the magnetometer update where
 :func:`mag_validity` is False, and a report names the samples where :func:`gyro_clipped` is
 True (the true rate may have been larger than the one read).
+
+The one signal the kernels get: a magnetometer row that :func:`mag_sample_usable` rejects
+(NaN, all zero, saturated) is *no sample* — that sample's heading update is skipped.
+:func:`mag_rows_for_fusion` (the API boundary) turns every row :func:`mag_validity` or a
+device's flag rejects into NaN, so the kernels need no other test; a streamed sample is
+judged by :func:`mag_sample_usable` alone (a stuck run needs the samples around it).
 """
 
 from __future__ import annotations
@@ -12,11 +18,15 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ahrskit._jit import njit
+
 __all__ = [
     "AK8963_FULL_SCALE_UT",
     "FULL_SCALE_REL_TOL",
     "MAG_STUCK_SAMPLES",
     "gyro_clipped",
+    "mag_rows_for_fusion",
+    "mag_sample_usable",
     "mag_validity",
 ]
 
@@ -111,3 +121,37 @@ def gyro_clipped(gyr: ArrayLike, full_scale_rad_s: float) -> NDArray[np.bool_]:
         The gyro's configured range, rad/s (±2000 °/s = 34.9 rad/s).
     """
     return _at_full_scale(_as_rows(gyr, "gyr"), full_scale_rad_s, "full_scale_rad_s")
+
+
+@njit(inline="always", error_model="numpy")
+def mag_sample_usable(mx, my, mz):
+    r"""Whether one magnetometer sample (µT) may be fused: finite, not all zero, below the
+    AK8963's range (:math:`\sum_i |m_i| < m_{fs}` and every :math:`|m_i| < 0.995\,m_{fs}`).
+
+    The per-sample part of :func:`mag_validity` (a stuck run is judged over a recording),
+    compiled: every kernel asks it for every sample (NaN compares False: not usable).
+    """
+    ax, ay, az = abs(mx), abs(my), abs(mz)
+    total = ax + ay + az
+    edge = (1.0 - FULL_SCALE_REL_TOL) * AK8963_FULL_SCALE_UT
+    return (total > 0.0 and total < AK8963_FULL_SCALE_UT and ax < edge and ay < edge
+            and az < edge)
+
+
+def mag_rows_for_fusion(
+    mag: NDArray[np.float64], mag_valid: ArrayLike | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """``(mag, skipped)``: the samples (N, 3) with every row not to fuse set to NaN (a copy
+    when some are), and ``skipped`` (N,) bool, the rows :func:`mag_validity` rejects or
+    ``mag_valid`` (a device's flag, (N,) bool) marks False."""
+    skipped = ~mag_validity(mag)
+    if mag_valid is not None:
+        flag = np.asarray(mag_valid)
+        if flag.shape != skipped.shape:
+            raise ValueError(
+                f"mag_valid must have shape {skipped.shape} like the samples; got {flag.shape}")
+        skipped |= ~flag.astype(bool)
+    if skipped.any():
+        mag = mag.copy()
+        mag[skipped] = np.nan
+    return mag, skipped

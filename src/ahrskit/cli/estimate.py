@@ -295,7 +295,7 @@ class _Stats:
 
         self.method = method
         self.fuses_mag = has_mag and get_method(method).uses_mag
-        self.n = self.mag_used = self.rest = 0
+        self.n = self.mag_used = self.rest = self.mag_skipped = self.gyro_clipped = 0
         self.has_rest = False
         self.t0 = self.t1 = 0.0
         self.period = 0.0
@@ -310,6 +310,8 @@ class _Stats:
         if self.fuses_mag:
             disturbed = np.asarray(d.get("mag_disturbed", np.zeros(n)), dtype=bool)
             self.mag_used += int(n - disturbed.sum())
+        self.mag_skipped += est.mag_skipped_count
+        self.gyro_clipped += est.gyro_clipped_count
         if "rest" in d:
             self.has_rest = True
             self.rest += int(np.asarray(d["rest"], dtype=bool).sum())
@@ -322,11 +324,19 @@ class _Stats:
         mag_used = self.mag_used / self.n if self.n else 0.0
         if self.fuses_mag and mag_used < 0.5:
             warnings.append(f"magnetometer disturbed on {100 * (1 - mag_used):.0f}% of samples")
+        if self.mag_skipped:
+            warnings.append(f"{self.mag_skipped} magnetometer samples not fused (zero, NaN, "
+                            "saturated, stuck or flagged by the device)")
+        if self.gyro_clipped:
+            warnings.append(f"{self.gyro_clipped} gyro samples at the full scale (clipped: the "
+                            "true rate may have been larger)")
         return {
             "samples": self.n,
             "duration_s": self.t1 - self.t0 + self.period,
             "method": self.method,
             "mag_used_fraction": mag_used,
+            "mag_skipped": self.mag_skipped,
+            "gyro_clipped": self.gyro_clipped,
             "rest_fraction": self.rest / self.n if self.has_rest and self.n else None,
             "warnings": warnings,
         }

@@ -47,6 +47,7 @@ from ahrskit.filters.paper_ekf.angles import jacobian_cos_pitch, rotate_euler
 from ahrskit.filters.paper_ekf.heading import tilt_heading
 from ahrskit.filters.small_angles import HALF_PI, wrap_pi
 from ahrskit.quaternion import qfrom_euler_into
+from ahrskit.sample_validity import mag_sample_usable
 from ahrskit.validation import check_positive
 
 
@@ -110,12 +111,15 @@ STATE = Layout(
     Slot("gyr_bias", 3, "rad/s", "gyro bias (b_x, b_y: EKF1; b_z: EKF2)"),
     Slot("p1", 16, "rad², rad²/s, rad²/s²", "P of EKF1 (φ, θ, b_x, b_y)", shape=(4, 4)),
     Slot("p2", 4, "rad², rad²/s, rad²/s²", "P of EKF2 (ψ, b_z)", shape=(2, 2)),
-    Slot("started", 1, "bool", "set by the first sample"),
+    Slot("started", 1, "1", "set by the first sample: 1, or 2 while no usable magnetometer "
+         "sample has set the heading yet"),
 )
 _ROLL, _PITCH, _YAW = STATE["roll"], STATE["pitch"], STATE["yaw"]
 _BX, _BY, _BZ = STATE["gyr_bias"], STATE["gyr_bias"] + 1, STATE["gyr_bias"] + 2
 _P1, _P2, _INIT = STATE["p1"], STATE["p2"], STATE["started"]
 STATE_SIZE = STATE.size
+#: ``started`` of a 9-D filter that started without a usable magnetometer sample.
+_HEADING_PENDING = 2.0
 DIAGNOSTICS = Layout(
     Slot("gyr_bias", 3, "rad/s", "estimated gyro bias, sensor frame"),
     Slot("sigma_att", 3, "rad", "1-σ of roll, pitch, yaw from P"),
@@ -146,6 +150,17 @@ def _initialise(s, c, roll, pitch, yaw):
         s[_P1 + 5 * i] = c[4] if i < 2 else c[5]
     s[_P2] = c[4]
     s[_P2 + 3] = c[5]
+    s[_INIT] = 1.0
+
+
+@njit(error_model="numpy")
+def _start_heading(s, c, mag_yaw):
+    """The first usable magnetometer sample after a start without one: ψ from it, its
+    variance P₀ and no correlation with b_z."""
+    s[_YAW] = mag_yaw
+    s[_P2] = c[4]
+    s[_P2 + 1] = 0.0
+    s[_P2 + 2] = 0.0
     s[_INIT] = 1.0
 
 
@@ -267,20 +282,26 @@ def _update_heading(s, r, mag_yaw):
 
 @njit(error_model="numpy")
 def step(s, c, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, q_out, d_out, work):
-    """One sample of ``paper-ekf-bias``."""
+    """One sample of ``paper-ekf-bias`` (a magnetometer sample that is not usable, see
+    :func:`~ahrskit.sample_validity.mag_sample_usable`, is skipped)."""
     acc_roll = math.atan2(ay, az)
     acc_pitch = math.atan2(-ax, math.sqrt(ay * ay + az * az))
+    mag_ok = has_mag and mag_sample_usable(mx, my, mz)
     if s[_INIT] == 0.0:
-        yaw0 = tilt_heading(acc_roll, acc_pitch, mx, my, mz, c[6]) if has_mag else 0.0
+        yaw0 = tilt_heading(acc_roll, acc_pitch, mx, my, mz, c[6]) if mag_ok else 0.0
         _initialise(s, c, acc_roll, acc_pitch, yaw0)
+        if has_mag and not mag_ok:
+            s[_INIT] = _HEADING_PENDING
     _predict(s, c, gx, gy, gz, dt, work)
     r_acc = c[2] / dt
     # eq. 4 loses its information as a_y, a_z -> 0 (pitch ±90°): weight by g² / (a_y² + a_z²)
     r_roll = r_acc * (ax * ax + ay * ay + az * az) / (ay * ay + az * az + 1e-12)
     _update_tilt(s, r_acc, r_roll, acc_roll, acc_pitch, work)
     mag_yaw = math.nan
-    if has_mag:
+    if mag_ok:
         mag_yaw = tilt_heading(s[_ROLL], s[_PITCH], mx, my, mz, c[6])
+        if s[_INIT] == _HEADING_PENDING:
+            _start_heading(s, c, mag_yaw)
         _update_heading(s, c[3] / dt, mag_yaw)
     qfrom_euler_into(s[_ROLL], s[_PITCH], s[_YAW], q_out)
     d_out[0], d_out[1], d_out[2] = s[_BX], s[_BY], s[_BZ]

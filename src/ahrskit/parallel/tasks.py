@@ -112,7 +112,8 @@ def resolve(item: Recording | FileRef) -> Recording | str:
 
 def run_estimate(rec: Recording, method: str, kwargs: dict[str, Any]) -> Estimate:
     """``ahrskit.estimate`` on a recording."""
-    return estimate(rec.gyr, rec.acc, rec.mag, **rec.timing(), method=method, **kwargs)
+    return estimate(rec.gyr, rec.acc, rec.mag, **rec.timing(), method=method,
+                    mag_valid=rec.mag_valid, **kwargs)
 
 
 def estimate_task(item: Recording | FileRef, method: str, kwargs: dict[str, Any]) -> Any:

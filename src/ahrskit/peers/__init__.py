@@ -12,6 +12,10 @@ ahrskit's: SI input, output ``[w, x, y, z]`` sensor-to-ENU.
 
 The packages are the optional extra ``ahrskit[peers]``; without them, asking for such a
 method raises ``ValueError`` saying what to install.
+
+A magnetometer sample not to fuse reaches a peer as a NaN row (see
+:mod:`ahrskit.sample_validity`); each wrapper does what its library allows with it (vqf: a
+zero vector, which vqf skips; Fusion and ``ahrs``: a 6-D update for that sample).
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-__all__ = ["PEER_PACKAGES", "import_peer", "is_installed", "peer_methods"]
+import numpy as np
+
+__all__ = ["PEER_PACKAGES", "import_peer", "is_installed", "mag_or_none", "peer_methods"]
 
 #: Peer module -> (PyPI package, import name). The methods each registers are listed once,
 #: in :data:`ahrskit.filters.METHOD_MODULES`.
@@ -50,6 +56,13 @@ def import_peer(peer_module: str) -> ModuleType:
             "(in the project folder: .venv/bin/pip install -e '.[peers]'; "
             f"or pip install {package})"
         ) from None
+
+
+def mag_or_none(mag):
+    """One magnetometer sample (3,), or None when it is not to be fused (NaN from the API)."""
+    if mag is None or np.isnan(mag[0] + mag[1] + mag[2]):
+        return None
+    return mag
 
 
 def is_installed(peer_module: str) -> bool:

@@ -15,6 +15,11 @@ All three take SI input (rad/s; acceleration and field are normalised). The batc
 runs the same per-sample ``update`` calls as the stream (the first sample initialises
 from accelerometer and magnetometer, as ``ahrs`` does), with each sample's period.
 These filters are slow (pure Python, tens of µs per sample).
+
+A magnetometer sample not to fuse (NaN from the API) gets the filter's 6-D update
+(Madgwick, Mahony: ``updateIMU``; EKF: its accelerometer-only model for that sample). While
+no usable field has come since the start, the quaternion is re-initialised at the first
+usable one (from accelerometer and magnetometer, as ``ahrs`` starts).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from numpy.typing import NDArray
 from ahrskit import quaternion
 from ahrskit.conventions import Q_ENU_TO_NED, Q_FRD_TO_FLU
 from ahrskit.filters.base import MethodSpec, register
-from ahrskit.peers import import_peer
+from ahrskit.peers import import_peer, mag_or_none
 
 ahrs = import_peer(__name__)
 from ahrs.common.orientation import acc2q, am2q, ecompass  # noqa: E402
@@ -128,14 +133,17 @@ class _AhrsStream:
         self.dt = float(dt_s)
         self.q: NDArray[np.float64] | None = None
         self.filter: Any = None
+        self.heading_from_mag = False
 
     def update(self, gyr, acc, mag, dt_s: float) -> NDArray[np.float64]:
-        """One sample (rad/s, m/s², µT or None); returns ``[w, x, y, z]`` sensor-to-ENU."""
+        """One sample (rad/s, m/s², µT, or None/NaN: no field); returns ``[w, x, y, z]``
+        sensor-to-ENU."""
         g = np.asarray(gyr, dtype=np.float64)
         a = np.asarray(acc, dtype=np.float64)
-        m = None if mag is None else np.asarray(mag, dtype=np.float64)
-        if self.q is None:
-            self.q = self._initial(a, m)
+        m = mag_or_none(None if mag is None else np.asarray(mag, dtype=np.float64))
+        if self.q is None or (m is not None and not self.heading_from_mag):
+            self.q = self._initial(a, m)  # the start, or the first usable field after it
+            self.heading_from_mag = m is not None
         else:
             self.q = self._step(self.q, g, a, m, float(dt_s))
         return self._to_enu(self.q)
@@ -178,7 +186,7 @@ class EkfStream(_AhrsStream):
         self.filter.mag = None if m is None else m[None, :]
 
     def _initial(self, a, m):
-        if self.filter is None:
+        if self.filter is None or (m is not None and self.filter.mag is None):
             self._make(a, m)
         a, m = a * _TO_FRD, None if m is None else m * _TO_FRD
         if m is None:
@@ -187,8 +195,18 @@ class EkfStream(_AhrsStream):
         return np.asarray(q) / np.linalg.norm(q)
 
     def _step(self, q, g, a, m, dt):
+        if m is None and self.filter.mag is not None:
+            return self._step_without_mag(q, g, a, dt)
         m = None if m is None else m * _TO_FRD
         return self.filter.update(q, g * _TO_FRD, -a * _TO_FRD, m, dt=dt)
+
+    def _step_without_mag(self, q, g, a, dt):
+        """ahrs picks its 3- or 6-row model from ``filter.mag``: the 3-row one for a sample."""
+        saved, self.filter.mag = self.filter.mag, None
+        try:
+            return self.filter.update(q, g * _TO_FRD, -a * _TO_FRD, None, dt=dt)
+        finally:
+            self.filter.mag = saved
 
     def _to_enu(self, q):
         return quaternion.multiply(quaternion.multiply(Q_NED_TO_ENU, q), Q_FRD_TO_FLU)
@@ -244,9 +262,10 @@ def _batch_with(stream_type):
     def batch(gyr, acc, mag, dt_s, params):
         stream = stream_type(params, float(dt_s[0]))
         if stream_type is EkfStream and mag is not None and params.magnetic_dip_deg is None:
-            first = max(1, round(1.0 / float(dt_s[0])))
-            dip = magnetic_dip_deg(acc[:first], mag[:first])
-            stream.params = _replace_dip(params, dip)
+            usable = np.flatnonzero(~np.isnan(mag[:, 0]))[:max(1, round(1.0 / float(dt_s[0])))]
+            if usable.size:  # the first second of usable samples
+                dip = magnetic_dip_deg(acc[usable], mag[usable])
+                stream.params = _replace_dip(params, dip)
         quat = np.empty((gyr.shape[0], 4))
         for k in range(gyr.shape[0]):
             quat[k] = stream.update(gyr[k], acc[k], None if mag is None else mag[k], dt_s[k])

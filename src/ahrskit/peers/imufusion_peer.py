@@ -5,7 +5,10 @@ Conversions at the boundary: Fusion takes the gyro in °/s and the accelerometer
 is ``[w, x, y, z]`` sensor-to-ENU like ahrskit's. Two traps of imufusion 1.3.3 are
 avoided: ``AhrsSettings(convention=...)`` ignores the keyword (the attribute is set
 afterwards), and the sample rate defaults to 100 Hz (the recording's rate and period are
-passed). Fusion uses one sample period, the median of the recording's.
+passed). Fusion uses one sample period, the median of the recording's. A magnetometer sample
+not to fuse (NaN from the API) gets ``update_no_magnetometer``; when the first usable one
+comes after a start without any, Fusion is restarted there (its start-up ramp then aligns the
+heading as at the start of a recording).
 
 Diagnostics: ``acc_error_deg`` (N,) and ``mag_error_deg`` (N,) — Fusion's internal
 correction errors, °; ``startup`` (N,) bool (Fusion still in its start-up ramp).
@@ -20,7 +23,7 @@ from numpy.typing import NDArray
 
 from ahrskit.conventions import STANDARD_GRAVITY_M_S2
 from ahrskit.filters.base import MethodSpec, register
-from ahrskit.peers import import_peer
+from ahrskit.peers import import_peer, mag_or_none
 
 imufusion = import_peer(__name__)
 
@@ -81,6 +84,7 @@ class FusionStream:
         self._ahrs.set_settings(_settings(params, dt_s))
         self._ahrs.set_sample_period(float(dt_s))
         self._dt = float(dt_s)
+        self._heading_from_mag = self._without_mag = False
 
     def update(self, gyr, acc, mag, dt_s: float) -> NDArray[np.float64]:
         """One sample (rad/s, m/s², µT or None); returns ``[w, x, y, z]`` sensor-to-ENU."""
@@ -89,10 +93,15 @@ class FusionStream:
             self._dt = float(dt_s)
         g = np.degrees(np.asarray(gyr, dtype=np.float64))
         a = np.asarray(acc, dtype=np.float64) / STANDARD_GRAVITY_M_S2
+        mag = mag_or_none(mag)
         if mag is None:
             self._ahrs.update_no_magnetometer(g, a)
-        else:
-            self._ahrs.update(g, a, np.asarray(mag, dtype=np.float64))
+            self._without_mag = True
+            return np.asarray(self._ahrs.get_quaternion(), dtype=np.float64)
+        if self._without_mag and not self._heading_from_mag:
+            self._ahrs.restart()  # the first usable field after a start without: begin again
+        self._heading_from_mag = True
+        self._ahrs.update(g, a, np.asarray(mag, dtype=np.float64))
         return np.asarray(self._ahrs.get_quaternion(), dtype=np.float64)
 
     def internal(self) -> tuple[float, float, bool]:

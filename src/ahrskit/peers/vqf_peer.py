@@ -4,7 +4,9 @@ Methods: ``vqf`` (online, 9-D), ``vqf-6d`` (online, no magnetometer), ``vqf-offl
 ``vqf-offline-6d`` (acausal ``offlineVQF``). vqf takes SI input (rad/s, m/s², any
 magnetometer unit) and returns ``[w, x, y, z]`` sensor-to-ENU, ahrskit's convention, so
 no conversion is needed. vqf runs at one fixed sample period: the median period of the
-recording (``dt_s[0]`` from :func:`ahrskit.validation.sample_periods`).
+recording (``dt_s[0]`` from :func:`ahrskit.validation.sample_periods`). A magnetometer
+sample not to fuse (a NaN row from the API) is passed as a zero vector, which vqf skips
+(no heading update for that sample; its heading starts at the first non-zero sample).
 
 Diagnostics: ``gyr_bias`` (N, 3) rad/s, ``gyr_bias_sigma`` (N,) rad/s, ``rest`` (N,) bool,
 and for 9-D ``mag_disturbed`` (N,) bool and ``delta`` (N,) rad (heading offset 9-D vs 6-D).
@@ -143,12 +145,17 @@ def _diagnostics(out: dict[str, NDArray[Any]], nine_d: bool) -> dict[str, NDArra
     return diag
 
 
+def _zero_where_missing(mag: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``mag`` with its NaN rows (samples not to fuse) as zeros: vqf skips a zero vector."""
+    return np.ascontiguousarray(np.where(np.isnan(mag), 0.0, mag))
+
+
 def _batch_online(gyr, acc, mag, dt_s, params: VqfParams):
     est = vqf.VQF(float(dt_s[0]), **vqf_kwargs(params))
     if mag is None:
         out = est.updateBatch(gyr, acc)
         return np.ascontiguousarray(out["quat6D"]), _diagnostics(out, False)
-    out = est.updateBatch(gyr, acc, np.ascontiguousarray(mag))
+    out = est.updateBatch(gyr, acc, _zero_where_missing(mag))
     return np.ascontiguousarray(out["quat9D"]), _diagnostics(out, True)
 
 
@@ -156,7 +163,7 @@ def _batch_offline(gyr, acc, mag, dt_s, params: VqfParams):
     out = vqf.offlineVQF(
         gyr,
         acc,
-        None if mag is None else np.ascontiguousarray(mag),
+        None if mag is None else _zero_where_missing(mag),
         float(dt_s[0]),
         vqf_kwargs(params),
     )
@@ -175,15 +182,19 @@ class VqfStream:
     def __init__(self, params: VqfParams, dt_s: float) -> None:
         self._vqf = vqf.VQF(float(dt_s), **vqf_kwargs(params))
         self._layout = [(k, np.shape(v)) for k, v in self._vqf.state.items()]
+        self._nine_d = False
 
     def update(self, gyr, acc, mag, dt_s: float) -> NDArray[np.float64]:
-        """One sample (rad/s, m/s², µT or None); returns ``[w, x, y, z]`` sensor-to-ENU."""
+        """One sample (rad/s, m/s², µT, NaN or None); returns ``[w, x, y, z]`` sensor-to-ENU
+        (9-D once a magnetometer sample was given: a sample without one keeps the heading)."""
         g = np.ascontiguousarray(gyr, dtype=np.float64)
         a = np.ascontiguousarray(acc, dtype=np.float64)
-        if mag is None:
+        if mag is None and not self._nine_d:
             self._vqf.update(g, a)
             return np.asarray(self._vqf.getQuat6D(), dtype=np.float64)
-        self._vqf.update(g, a, np.ascontiguousarray(mag, dtype=np.float64))
+        self._nine_d = True
+        m = np.zeros(3) if mag is None else np.ascontiguousarray(mag, dtype=np.float64)
+        self._vqf.update(g, a, _zero_where_missing(m) if np.isnan(m).any() else m)
         return np.asarray(self._vqf.getQuat9D(), dtype=np.float64)
 
     def get_state(self) -> NDArray[np.float64]:

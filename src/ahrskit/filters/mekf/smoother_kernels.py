@@ -36,6 +36,7 @@ from ahrskit.filters.mekf.layout import (
 )
 from ahrskit.filters.mekf.step import copy_outputs, make_buffer, step
 from ahrskit.filters.small_angles import atan_ratio
+from ahrskit.sample_validity import mag_sample_usable
 
 # --- Smoother (mekf-smoother): forward pass with storage, RTS backward pass.
 
@@ -77,8 +78,9 @@ def forward(s, c, gyr, acc, mag, has_mag, dt, xp, xf, pf, q_out, d_out):
     b = make_buffer(s, c)
     for i in range(gyr.shape[0]):
         j = i if has_mag else 0
+        use_mag = has_mag and mag_sample_usable(mag[j, 0], mag[j, 1], mag[j, 2])
         step(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
+             mag[j, 0], mag[j, 1], mag[j, 2], use_mag, dt[i])
         copy_outputs(b, q_out, d_out, i)
         store_sample(b, xp, xf, pf, i)
 

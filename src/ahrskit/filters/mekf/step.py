@@ -92,6 +92,7 @@ from ahrskit.filters.mekf.layout import (
     kernel,
     part,
 )
+from ahrskit.sample_validity import mag_sample_usable
 
 # --- Step parts on the buffer.
 
@@ -122,19 +123,9 @@ def initialise(b, ax, ay, az, mx, my, mz, has_mag):
             b[S_Q], b[S_Q + 1], b[S_Q + 2], b[S_Q + 3] = 0.0, 1.0, 0.0, 0.0
     for i in range(NX * NX):
         b[S_P + i] = 0.0
-    p0h = b[B_C + C_P0T]
-    if has_mag:
-        rotation_into(b, S_Q, b, W_R)
-        heading_into(b, W_R, mx, my, mz, b, W_Z)
-        rotvec_mul(b, S_Q, 0.0, 0.0, b[W_Z], True)
-        b[S_MREF_N] = b[W_Z + 1]
-        b[S_MREF_D] = b[W_Z + 2]
-        b[S_MCAND_N] = b[W_Z + 1]
-        b[S_MCAND_D] = b[W_Z + 2]
-        p0h = b[B_C + C_P0H]
     b[pidx(0, 0)] = b[B_C + C_P0T]
     b[pidx(1, 1)] = b[B_C + C_P0T]
-    b[pidx(2, 2)] = p0h
+    b[pidx(2, 2)] = b[B_C + C_P0T]
     for i in range(3, 6):
         b[pidx(i, i)] = b[B_C + C_B0]
     b[pidx(6, 6)] = b[B_C + C_P0V]
@@ -144,9 +135,31 @@ def initialise(b, ax, ay, az, mx, my, mz, has_mag):
     b[S_LPA], b[S_LPA + 1], b[S_LPA + 2] = ax, ay, az
     b[S_LPG], b[S_LPG + 1], b[S_LPG + 2] = 0.0, 0.0, 0.0
     b[S_REST_T] = 0.0
+    b[S_INIT] = 1.0
     b[S_MCAND_T] = 0.0
     b[S_MUND_T] = b[B_C + C_MMINU]
-    b[S_INIT] = 1.0
+    if has_mag:
+        initialise_heading(b, mx, my, mz)
+
+
+@part
+def initialise_heading(b, mx, my, mz):
+    """Heading from the magnetometer (the first usable sample, at the start or later): turn
+    the attitude about the vertical onto it, field reference from it, heading variance P0H
+    (uncorrelated). ``S_MREF_N`` stays 0 until then: no heading reference yet."""
+    rotation_into(b, S_Q, b, W_R)
+    heading_into(b, W_R, mx, my, mz, b, W_Z)
+    rotvec_mul(b, S_Q, 0.0, 0.0, b[W_Z], True)
+    b[S_MREF_N] = b[W_Z + 1]
+    b[S_MREF_D] = b[W_Z + 2]
+    b[S_MCAND_N] = b[W_Z + 1]
+    b[S_MCAND_D] = b[W_Z + 2]
+    b[S_MCAND_T] = 0.0
+    b[S_MUND_T] = b[B_C + C_MMINU]
+    for i in range(NX):
+        b[S_P + 8 * i + 2] = 0.0
+        b[S_P + 16 + i] = 0.0
+    b[pidx(2, 2)] = b[B_C + C_P0H]
 
 
 @part
@@ -228,6 +241,8 @@ def predict(b, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     """
     if b[S_INIT] == 0.0:
         initialise(b, ax, ay, az, mx, my, mz, has_mag)
+    elif has_mag and b[S_MREF_N] == 0.0:  # started without a usable magnetometer sample
+        initialise_heading(b, mx, my, mz)
     period_constants(b, dt)
     wx, wy, wz = gx - b[S_B], gy - b[S_B + 1], gz - b[S_B + 2]
     b[W_TURN] = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -346,13 +361,15 @@ def make_buffer(s, c):
 def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
     """Batch loop over :func:`step`; updates the state ``s`` in place (full covariance).
 
-    ``mag`` may be a (1, 3) dummy when ``has_mag`` is False.
+    ``mag`` may be a (1, 3) dummy when ``has_mag`` is False; a row that
+    :func:`~ahrskit.sample_validity.mag_sample_usable` rejects (NaN: invalid) is no sample.
     """
     b = make_buffer(s, c)
     for i in range(gyr.shape[0]):
         j = i if has_mag else 0
+        use_mag = has_mag and mag_sample_usable(mag[j, 0], mag[j, 1], mag[j, 2])
         step(b, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-             mag[j, 0], mag[j, 1], mag[j, 2], has_mag, dt[i])
+             mag[j, 0], mag[j, 1], mag[j, 2], use_mag, dt[i])
         copy_outputs(b, q_out, d_out, i)
     mirror_covariance(b, S_P)
     for i in range(STATE_SIZE):

@@ -7,6 +7,7 @@ import math
 from ahrskit._jit import buffer_at, pool_append, stream_entry
 from ahrskit.filters.mekf.layout import B_POOL, B_Q, BUFFER_SIZE, kernel, part
 from ahrskit.filters.mekf.step import step
+from ahrskit.sample_validity import mag_sample_usable
 
 # --- Streaming: one compiled call per sample, explicit signatures (see base.compiled_entry).
 
@@ -37,19 +38,19 @@ def stream_output(b, pool_address):
 def stream_step(address, pool_address, g, a, m, dt):
     """One 9-D sample on the streaming buffer at ``address`` (outputs at ``B_Q``, ``B_D``).
 
-    Returns the row of the output pool written; -1 (nothing done) on non-finite input,
-    -2 on a wrong shape.
+    Returns the row of the output pool written; -1 (nothing done) on non-finite gyr/acc or
+    ``dt``, -2 on a wrong shape. A magnetometer sample that
+    :func:`~ahrskit.sample_validity.mag_sample_usable` rejects (NaN, zero, saturated) is no
+    sample: the step runs without it.
     """
     bad = stream_check(g, a, dt)
     if bad == 0 and m.shape[0] != 3:
         bad = -2
-    if bad == 0 and not math.isfinite(m[0] + m[1] + m[2]):
-        bad = -1
     if bad != 0:
         return bad
     # a runtime (not literal) flag: the same compiled step as the batch loop (a literal
     # True would compile it once more)
-    has_mag = m.shape[0] == 3
+    has_mag = mag_sample_usable(m[0], m[1], m[2])
     b = buffer_at(address, BUFFER_SIZE)
     step(b, g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2], has_mag, dt)
     return stream_output(b, pool_address)

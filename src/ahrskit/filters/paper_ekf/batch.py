@@ -45,6 +45,7 @@ from ahrskit.filters.paper_ekf.layout import (
 )
 from ahrskit.filters.paper_ekf.params import PaperEkfParams, coefficients, initial_state
 from ahrskit.filters.paper_ekf.tilt import tilt_measurement, tilt_step
+from ahrskit.sample_validity import mag_sample_usable
 
 #: Samples per block of :func:`run` (its scratch rows stay in the L1 cache).
 BLOCK = 128
@@ -100,7 +101,8 @@ def tilt_sample(t, exact, dt, i0, k, w, d_out):
 def heading_sample(yaw, py, has_mag, i0, k, w, d_out):
     """EKF2 on sample i0+k of a block (the recursive part): row YAW; d_out[:, 2], d_out[:, 5]."""
     mag_yaw = w[_W_MAG_YAW, k] if has_mag else math.nan
-    yaw, py = heading_step(yaw, py, w[_W_Q, k], w[_W_RM, k], w[_W_DYAW, k], mag_yaw, has_mag)
+    yaw, py = heading_step(yaw, py, w[_W_Q, k], w[_W_RM, k], w[_W_DYAW, k], mag_yaw,
+                           mag_yaw == mag_yaw)
     w[_W_YAW, k] = yaw
     d_out[i0 + k, D_MAG_YAW], d_out[i0 + k, D_SIGMA + 2] = mag_yaw, math.sqrt(py)
     return yaw, py
@@ -138,9 +140,10 @@ def heading_measurement_pass(cf, mag, has_mag, i0, m, w):
         w[_W_MX, k], w[_W_MY, k], w[_W_MZ, k] = mag[i0 + k, 0], mag[i0 + k, 1], mag[i0 + k, 2]
     declination = cf[C_DECL]
     for k in range(m):
-        w[_W_MAG_YAW, k] = heading_measurement(w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k],
-                                               w[_W_CHP, k], w[_W_MX, k], w[_W_MY, k],
-                                               w[_W_MZ, k], declination)
+        mag_yaw = heading_measurement(w[_W_SHR, k], w[_W_CHR, k], w[_W_SHP, k], w[_W_CHP, k],
+                                      w[_W_MX, k], w[_W_MY, k], w[_W_MZ, k], declination)
+        usable = mag_sample_usable(w[_W_MX, k], w[_W_MY, k], w[_W_MZ, k])
+        w[_W_MAG_YAW, k] = mag_yaw if usable else math.nan  # NaN: no heading this sample
 
 
 @njit(error_model="numpy")
@@ -160,7 +163,8 @@ def output_pass(i0, m, w, q_out, d_out):
 
 @njit(error_model="numpy")
 def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
-    """Batch ``paper-ekf`` (``mag`` may be a (1, 3) dummy when ``has_mag`` is False).
+    """Batch ``paper-ekf`` (``mag`` may be a (1, 3) dummy when ``has_mag`` is False; a row
+    that :func:`~ahrskit.sample_validity.mag_sample_usable` rejects is no sample).
 
     ``q_out`` (N, 4) and ``d_out`` (N, DIAG_SIZE). Per block of :data:`BLOCK` samples:
     eq. 4–5 (vectorised); EKF1 of the block beside EKF2 of the block before it (serial,
@@ -182,8 +186,9 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
         prepare_pass(cf, gyr, acc, dt, i0, m, w, d_out)
         if not started:
             j = i0 if has_mag else 0
+            mag_ok = has_mag and mag_sample_usable(mag[j, 0], mag[j, 1], mag[j, 2])
             t, yaw, py = initial_attitude(cf, w[_W_ROLL_A, 0], w[_W_PITCH_A, 0], mag[j, 0],
-                                          mag[j, 1], mag[j, 2], has_mag)
+                                          mag[j, 1], mag[j, 2], has_mag, mag_ok)
             started = True
         t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, i0, m, w, j0, n, v, d_out)
         output_pass(j0, n, v, q_out, d_out)

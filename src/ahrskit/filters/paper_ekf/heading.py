@@ -45,10 +45,16 @@ def tilt_heading(roll, pitch, mx, my, mz, declination):
 
 @njit(inline="always", error_model="numpy")
 def heading_step(yaw, py, q, r_mag, dyaw, mag_yaw, has_mag):
-    """EKF2, one sample: ψ⁻ = ψ + Δψ, P⁻ = P + Q; with a heading, K = P⁻/(P⁻ + R), H = 1."""
+    """EKF2, one sample: ψ⁻ = ψ + Δψ, P⁻ = P + Q; with a heading, K = P⁻/(P⁻ + R), H = 1.
+
+    P = ∞ (started without a usable magnetometer sample: heading unknown) takes the limit
+    K = 1 at the first heading: ψ = ψ_m, P = R.
+    """
     yaw = wrap_pi(yaw + dyaw)
     py = py + q
-    if has_mag:
+    if has_mag and py == math.inf:
+        yaw, py = wrap_pi(mag_yaw), r_mag
+    elif has_mag:
         k = py / (py + r_mag)
         yaw = wrap_pi(yaw + k * wrap_pi(mag_yaw - yaw))
         py = (1.0 - k) * py
@@ -63,12 +69,18 @@ def output_quaternion(shr, chr_, shp, chp, yaw):
 
 
 @njit(error_model="numpy")
-def initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag):
-    """(tilt tuple, ψ, P_ψ) at the first sample: its angles (or zeros), P = P₀."""
+def initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag, mag_ok):
+    """(tilt tuple, ψ, P_ψ) at the first sample: its angles (or zeros), P = P₀.
+
+    A 9-D filter (``has_mag``) whose first magnetometer sample is not usable (``mag_ok``
+    False) starts with P_ψ = ∞: the first usable one sets ψ (see :func:`heading_step`).
+    """
     p0 = cf[C_P0]
     if cf[C_INIT] == 0.0:
         return tilt_tuple(0.0, 0.0, p0, 0.0, p0), 0.0, p0
-    yaw = tilt_heading(acc_roll, acc_pitch, mx, my, mz, cf[C_DECL]) if has_mag else 0.0
-    return tilt_tuple(acc_roll, acc_pitch, p0, 0.0, p0), yaw, p0
+    tilt = tilt_tuple(acc_roll, acc_pitch, p0, 0.0, p0)
+    if mag_ok:
+        return tilt, tilt_heading(acc_roll, acc_pitch, mx, my, mz, cf[C_DECL]), p0
+    return tilt, 0.0, (math.inf if has_mag else p0)
 
 

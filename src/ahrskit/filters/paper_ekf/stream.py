@@ -39,6 +39,7 @@ from ahrskit.filters.paper_ekf.layout import (
 )
 from ahrskit.filters.paper_ekf.params import PaperEkfParams, coefficients
 from ahrskit.filters.paper_ekf.tilt import refresh_cache, tilt_measurement, tilt_step
+from ahrskit.sample_validity import mag_sample_usable
 
 _STREAM_SIG = "int64(intp, intp, float64[:], float64[:], float64[:], float64)"
 _STREAM_SIG_6D = "int64(intp, intp, float64[:], float64[:], float64)"
@@ -54,8 +55,9 @@ def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     elementary functions are calls (see :func:`ahrskit._fastmath.vectorised`).
     """
     acc_roll, acc_pitch, weight = tilt_measurement(ax, ay, az)
+    mag_ok = has_mag and mag_sample_usable(mx, my, mz)
     if st[S_INIT] == 0.0:
-        t, yaw, py = initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag)
+        t, yaw, py = initial_attitude(cf, acc_roll, acc_pitch, mx, my, mz, has_mag, mag_ok)
     else:
         t, yaw, py = tilt_of_state(st), st[S_YAW], st[S_PY]
     exact = cf[C_EXACT] != 0.0
@@ -66,9 +68,9 @@ def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
                                        acc_pitch, dt)
     dyaw = yaw_increment(yaw_y, yaw_x, folds, exact)
     mag_yaw = math.nan
-    if has_mag:
+    if mag_ok:
         mag_yaw = heading_measurement(t.shr, t.chr, t.shp, t.chp, mx, my, mz, cf[C_DECL])
-    yaw, py = heading_step(yaw, py, q, rm, dyaw, mag_yaw, has_mag)
+    yaw, py = heading_step(yaw, py, q, rm, dyaw, mag_yaw, mag_ok)
     quat = output_quaternion(t.shr, t.chr, t.shp, t.chp, yaw)
     diag = (acc_roll, acc_pitch, mag_yaw, math.sqrt(t.p00), math.sqrt(t.p11), math.sqrt(py))
     return state_of(t, yaw, py), quat, diag
@@ -96,11 +98,12 @@ def stream_step(address, pool_address, g, a, m, dt):
     """One 9-D sample on the streaming buffer at ``address`` (see :func:`buffer_at`).
 
     Returns the row of the output pool written (see :func:`pool_append`), or (nothing done)
-    -2 when an input is not of length 3, -1 on NaN/inf or a ``dt`` not in (0, inf).
+    -2 when an input is not of length 3, -1 on NaN/inf in gyr/acc or a ``dt`` not in
+    (0, inf). A magnetometer sample that is not usable (NaN, zero, saturated) is skipped.
     """
     if g.shape[0] != 3 or a.shape[0] != 3 or m.shape[0] != 3:
         return -2
-    if not (finite_sample(g, a, dt) and math.isfinite(m[0] + m[1] + m[2])):
+    if not finite_sample(g, a, dt):
         return -1
     b = buffer_at(address, BUFFER_SIZE)
     st, quat, diag = step(load_state(b), load_coefficients(b, B_C), g[0], g[1], g[2],
