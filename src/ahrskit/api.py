@@ -25,6 +25,7 @@ from ahrskit.fusion_inputs import (
     fused_mag_rows,
     prepare_samples,
     unpack_recording,
+    with_gyro_range,
 )
 from ahrskit.sample_validity import gyro_clipped
 from ahrskit.validation import (
@@ -200,7 +201,8 @@ def estimate(
         A Recording's own ``mag_valid`` is used when this is not given.
     gyro_range_rad_s : float, optional
         The gyro's configured full scale, rad/s (a Recording's device range when not
-        given): samples at it are flagged (``Estimate.gyro_clipped``).
+        given): samples at it are flagged (``Estimate.gyro_clipped``), and the methods
+        with a parameter ``gyr_range_rad_s`` (paper-ekf) trust the gyro less there.
     **params
         Overrides of the preset's parameters; unknown names raise ``ValueError``.
     """
@@ -217,7 +219,7 @@ def estimate(
     if calibration is not None:
         gyr, acc, mag = apply_calibration(calibration, gyr, acc, mag, skipped)
     gyr, acc, mag = conv.inputs(gyr, acc, mag)
-    p = make_params(spec, preset, **params)
+    p = make_params(spec, preset, **with_gyro_range(spec, params, gyro_range_rad_s))
     options = {} if diagnostics or not spec.diagnostics_optional else {"diagnostics": False}
     quat, diag = spec.batch(gyr, acc, mag if spec.uses_mag else None, dt, p, **options)
     times = (

@@ -4,6 +4,7 @@ magnetometer rows not to fuse as NaN (the kernels' one "no sample" signal, see
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -15,7 +16,7 @@ from ahrskit import sample_validity
 from ahrskit.validation import as_samples
 
 __all__ = ["apply_calibration", "device_gyro_range_rad_s", "fusable_mag", "fused_mag_rows",
-           "prepare_samples", "unpack_recording"]
+           "prepare_samples", "unpack_recording", "with_gyro_range"]
 
 
 def prepare_samples(gyr, acc, mag, mag_valid=None):
@@ -65,6 +66,16 @@ def device_gyro_range_rad_s(meta: Mapping[str, Any]) -> float | None:
     device = meta.get("device") if isinstance(meta, Mapping) else None
     dps = device.get("gyro_range_dps") if isinstance(device, Mapping) else None
     return None if dps is None else math.radians(float(dps))
+
+
+def with_gyro_range(spec: Any, params: dict[str, Any],
+                    gyro_range_rad_s: float | None) -> dict[str, Any]:
+    """``params`` with ``gyr_range_rad_s`` set to the gyro's range when the method has that
+    parameter (it de-weights clipped samples) and the caller did not set it."""
+    if gyro_range_rad_s is None or "gyr_range_rad_s" in params:
+        return params
+    names = {f.name for f in dataclasses.fields(spec.params_type)}
+    return {**params, "gyr_range_rad_s": gyro_range_rad_s} if "gyr_range_rad_s" in names else params
 
 
 def apply_calibration(calibration, gyr, acc, mag, skipped=None):

@@ -6,10 +6,11 @@ accelerometer sees (the ratio of :func:`compare_gyro_with_gravity`); on a still 
 reports a wobble — the rotation across gravity between two 1-s means, its constant rate
 removed — that the accelerometer, which sees every tilt, does not show: the *still wobble
 ratio*, ≈ :math:`N_g\,g\,T/(\sqrt2\,N_a)` (gyro and accelerometer noise densities
-:math:`N_g, N_a`, blocks of :math:`T` s): 0.13–0.22 for the MPU9250 of the 12 BROAD trials
+:math:`N_g, N_a`, blocks of :math:`T` s): 0.14–0.21 for the MPU9250 of the 12 BROAD trials
 in rad/s, 7.3–12.8 for their first 35 s in °/s (``benchmarks/units_check.py``).
-:func:`check_gyro_against_gravity` raises on either; :func:`ahrskit.validation.check_units`
-calls it when the sample periods are known.
+:func:`check_gyro_against_gravity` raises on the ratio, or on a still gyro noisier than any
+MEMS gyro whose drift or wobble gives it away; :func:`ahrskit.validation.check_units` calls it
+when the sample periods are known.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ MAX_STILL_DRIFT_RAD_S = 0.15
 #: Blocks of the still wobble ratio, s (windows of two, every block with the next).
 STILL_WOBBLE_BLOCK_S = 1.0
 #: The still wobble ratio beyond which a noisy gyro is taken for °/s: the BROAD MPU9250 gives
-#: 0.13–0.22 in rad/s, 7.3–12.8 in °/s (×57); ≈ 0.15 for an MPU6050 (0.005 °/s/√Hz,
+#: 0.14–0.21 in rad/s, 7.3–12.8 in °/s (×57); ≈ 0.15 for an MPU6050 (0.005 °/s/√Hz,
 #: 400 µg/√Hz). 1.5 is ×7 above the one and ×5 below the other.
 MAX_STILL_WOBBLE_RATIO = 1.5
 #: With the wobble, the gyro's mean rate across gravity must pass this, rad/s (1.1 °/s): a

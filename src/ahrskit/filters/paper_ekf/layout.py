@@ -49,8 +49,10 @@ COEFFICIENTS = Layout(
     Slot("declination", 1, "rad", "magnetic declination, east positive"),
     Slot("exact_propagation", 1, "bool", "propagate by q ⊗ exp(ωΔt/2)"),
     Slot("tilt_weighted_roll", 1, "bool", "roll variance × |a|²/(a_y² + a_z²)"),
+    Slot("clip_rate", 1, "rad/s", "a gyro axis at or beyond this is clipped (inf: never)"),
+    Slot("clip_q", 1, "rad²/s²", "variance of the rate a clipped sample misses"),
 )
-C_PER_STEP, C_Q, C_RA, C_RM, C_P0, C_INIT, C_DECL, C_EXACT, C_TILTW = (
+C_PER_STEP, C_Q, C_RA, C_RM, C_P0, C_INIT, C_DECL, C_EXACT, C_TILTW, C_CLIP, C_CLIPQ = (
     COEFFICIENTS[n] for n in COEFFICIENTS.names())
 COEF_SIZE = COEFFICIENTS.size
 
@@ -127,15 +129,19 @@ def store_state(st, s):
 def load_coefficients(c, o):
     """The coefficient array (from ``o``) as a tuple."""
     return (c[o], c[o + 1], c[o + 2], c[o + 3], c[o + 4], c[o + 5], c[o + 6], c[o + 7],
-            c[o + 8])
+            c[o + 8], c[o + 9], c[o + 10])
 
 
 @njit(inline="always", error_model="numpy")
-def measurement_noise(cf, dt, weight):
+def measurement_noise(cf, dt, weight, gyr_peak):
     """(Q, R_pitch, R_roll, R_mag) of one step, rad²: per step (Table 5) or densities
-    (q·Δt, r/Δt); R_roll scaled by the tilt weight when ``tilt_weighted_roll``."""
+    (q·Δt, r/Δt); R_roll scaled by the tilt weight when ``tilt_weighted_roll``. A clipped
+    gyro sample (largest axis ``gyr_peak`` ≥ ``clip_rate``, rad/s) adds
+    ``clip_q``·Δt² to Q: the rate it misses is unknown."""
     if cf[C_PER_STEP] != 0.0:
         q, ra, rm = cf[C_Q], cf[C_RA], cf[C_RM]
     else:
         q, ra, rm = cf[C_Q] * dt, cf[C_RA] / dt, cf[C_RM] / dt
+    if gyr_peak >= cf[C_CLIP]:
+        q += cf[C_CLIPQ] * dt * dt
     return q, ra, (ra * weight if cf[C_TILTW] != 0.0 else ra), rm

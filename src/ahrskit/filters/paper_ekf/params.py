@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ahrskit.filters.paper_ekf.layout import COEFFICIENTS, STATE_SIZE
+from ahrskit.sample_validity import FULL_SCALE_REL_TOL
 from ahrskit.validation import check_positive
 
 
 @dataclass(frozen=True)
 class PaperEkfParams:
-    """Parameters of ``paper-ekf``.
+    r"""Parameters of ``paper-ekf``.
 
     Attributes
     ----------
@@ -42,6 +44,13 @@ class PaperEkfParams:
     tilt_weighted_roll : bool
         Scale the roll measurement variance by ``g² / (a_y² + a_z²)``: eq. 4 loses all
         information as pitch nears ±90° (a_y, a_z → 0), and so must its weight.
+    gyr_range_rad_s : float or None
+        The gyro's configured full scale, rad/s (None: unknown; :func:`ahrskit.estimate`
+        fills it from its ``gyro_range_rad_s`` or the recording's device range). A sample
+        with an axis within 0.5 % of it is clipped: that step's ``Q`` gains
+        :math:`(\sigma_c\,Δt)^2` (the gyro is trusted less there).
+    gyr_clip_error_rad_s : float
+        :math:`\sigma_c`, 1-σ of the rate a clipped sample misses, rad/s.
     """
 
     gyr_noise_rad_s_sqrt_hz: float = 0.01
@@ -55,6 +64,8 @@ class PaperEkfParams:
     declination_rad: float = 0.0
     exact_propagation: bool = True
     tilt_weighted_roll: bool = True
+    gyr_range_rad_s: float | None = None
+    gyr_clip_error_rad_s: float = 3.0
 
     @property
     def per_step(self) -> bool:
@@ -74,7 +85,10 @@ class PaperEkfParams:
             "acc_angle_noise_rad_sqrt_hz": self.acc_angle_noise_rad_sqrt_hz,
             "mag_angle_noise_rad_sqrt_hz": self.mag_angle_noise_rad_sqrt_hz,
             "p0_rad2": self.p0_rad2,
+            "gyr_clip_error_rad_s": self.gyr_clip_error_rad_s,
         }
+        if self.gyr_range_rad_s is not None:
+            values["gyr_range_rad_s"] = self.gyr_range_rad_s
         if self.per_step:
             values.update(zip(("q_per_step_rad2", "r_acc_per_step_rad2", "r_mag_per_step_rad2"),
                               steps, strict=True))
@@ -120,6 +134,9 @@ def coefficients(params: PaperEkfParams) -> NDArray[np.float64]:
         "init_from_first_sample": params.init_from_first_sample,
         "declination": params.declination_rad, "exact_propagation": params.exact_propagation,
         "tilt_weighted_roll": params.tilt_weighted_roll,
+        "clip_rate": (math.inf if params.gyr_range_rad_s is None
+                      else (1.0 - FULL_SCALE_REL_TOL) * params.gyr_range_rad_s),
+        "clip_q": params.gyr_clip_error_rad_s**2,
     })
 
 

@@ -61,7 +61,7 @@ def step(st, cf, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     else:
         t, yaw, py = tilt_of_state(st), st[S_YAW], st[S_PY]
     exact = cf[C_EXACT] != 0.0
-    q, ra, r_roll, rm = measurement_noise(cf, dt, weight)
+    q, ra, r_roll, rm = measurement_noise(cf, dt, weight, max(abs(gx), abs(gy), abs(gz)))
     d = (rotation_matrix_step(gx * dt, gy * dt, gz * dt) if exact
          else (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
     t, yaw_y, yaw_x, folds = tilt_step(t, q, ra, r_roll, exact, gx, gy, gz, d, acc_roll,
