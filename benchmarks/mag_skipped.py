@@ -22,18 +22,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import ahrskit
 from ahrskit.filters import get_method, method_names
-from tests._motion import ideal_imu, integrate_body_rates, smooth_rates
+from tests._motion import noisy_tumbling
 
 RATE_HZ, N, LEAD = 100.0, 3000, 300
-
-
-def _motion(seed: int = 1):
-    rng = np.random.default_rng(seed)
-    dt = 1.0 / RATE_HZ
-    rates = smooth_rates(N, dt, rng, amplitude_rad_s=0.5)
-    acc, mag = ideal_imu(integrate_body_rates(np.array([1.0, 0.0, 0.0, 0.0]), rates, dt))
-    return (rates + rng.normal(0, 0.005, (N, 3)), acc + rng.normal(0, 0.05, (N, 3)),
-            mag + rng.normal(0, 0.3, (N, 3)))
 
 
 def _diff_deg(a, b):
@@ -46,7 +37,7 @@ def _heading(method, gyr, acc, mag, **options):
 
 
 def main(methods: list[str]) -> None:
-    gyr, acc, mag = _motion()
+    gyr, acc, mag = noisy_tumbling(N, RATE_HZ)
     print(f"{'method':16s} {'zero':>6s} {'NaN':>6s} {'full':>6s} {'flag 1s':>8s} | "
           f"{'first':>6s} {'max':>6s} {'>5 s':>6s} {'>10 s':>6s} | s")
     for method in methods:

@@ -43,3 +43,14 @@ def angle_error_rad(q_est, q_ref):
     """Rotation angle between quaternions (N,)."""
     e = quaternion.multiply(q_est, quaternion.conjugate(q_ref))
     return 2.0 * np.arccos(np.clip(np.abs(e[:, 0]), 0.0, 1.0))
+
+
+def noisy_tumbling(n, rate_hz=100.0, seed=1):
+    """gyr (rad/s), acc (m/s²), mag (µT) (N, 3) of a smooth tumbling motion (0.5 rad/s rms)
+    with white noise of 0.005 rad/s, 0.05 m/s² and 0.3 µT."""
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz
+    rates = smooth_rates(n, dt, rng, amplitude_rad_s=0.5)
+    acc, mag = ideal_imu(integrate_body_rates(np.array([1.0, 0.0, 0.0, 0.0]), rates, dt))
+    return (rates + rng.normal(0, 0.005, (n, 3)), acc + rng.normal(0, 0.05, (n, 3)),
+            mag + rng.normal(0, 0.3, (n, 3)))

@@ -15,7 +15,7 @@ from ahrskit.filters import get_method, method_names
 from ahrskit.io import Recording
 from ahrskit.peers import is_installed
 
-from ._motion import ideal_imu, integrate_body_rates, smooth_rates
+from ._motion import noisy_tumbling
 
 RATE_HZ = 100.0
 _PEER_MODULES = {"vqf": "ahrskit.peers.vqf_peer", "imufusion": "ahrskit.peers.imufusion_peer",
@@ -33,14 +33,8 @@ MAG_METHODS = [m for m in method_names() if _available(m) and get_method(m).uses
 STREAMING_MAG = [m for m in MAG_METHODS if get_method(m).stream is not None]
 
 
-def _motion(n: int, seed: int = 1):
-    """Noisy gyr (rad/s), acc (m/s²), mag (µT) of a smooth tumbling motion at 100 Hz."""
-    rng = np.random.default_rng(seed)
-    dt = 1.0 / RATE_HZ
-    rates = smooth_rates(n, dt, rng, amplitude_rad_s=0.5)
-    acc, mag = ideal_imu(integrate_body_rates(np.array([1.0, 0.0, 0.0, 0.0]), rates, dt))
-    return (rates + rng.normal(0, 0.005, (n, 3)), acc + rng.normal(0, 0.05, (n, 3)),
-            mag + rng.normal(0, 0.3, (n, 3)))
+def _motion(n: int):
+    return noisy_tumbling(n, RATE_HZ)
 
 
 def _length(method: str) -> int:

@@ -294,11 +294,13 @@ class Estimator:
 
     Notes
     -----
-    Every method takes the same inputs and rejects the same way: a sample that is not three
-    finite numbers per sensor, or a ``dt`` not in (0, inf) s, raises ``ValueError`` and
-    leaves the state unchanged. :meth:`update_block` runs a chunk through the batch kernel
-    from the current state (the same bits as a loop of :meth:`update`), so a recording of
-    any length can be processed in blocks of bounded memory. An estimator can be copied
+    Every method takes the same inputs and rejects the same way: a gyro or accelerometer
+    sample that is not three finite numbers, or a ``dt`` not in (0, inf) s, raises
+    ``ValueError`` and leaves the state unchanged; a magnetometer sample that cannot be a
+    field is skipped (that sample has no heading update). :meth:`update_block` runs a
+    chunk through the batch kernel from the current state (the same bits as a loop of
+    :meth:`update`), so a recording of any length can be processed in blocks of bounded
+    memory. An estimator can be copied
     (``copy.deepcopy``) and pickled: the copy continues exactly where the original was.
 
     Examples
@@ -372,8 +374,10 @@ class Estimator:
         """Take one sample (rad/s, m/s², µT; ``dt`` in s) and return the quaternion (4,).
 
         float64 arrays of shape (3,) go straight to the compiled step (a few type tests);
-        anything else (lists, other dtypes) is converted first. NaN/inf raise
-        ``ValueError`` (for the compiled methods tested in their step, at no cost). The
+        anything else (lists, other dtypes) is converted first. NaN/inf in ``gyr`` or
+        ``acc`` raise ``ValueError`` (for the compiled methods tested in their step, at no
+        cost); a ``mag`` that cannot be a field (NaN, all zero, saturated: see
+        :mod:`ahrskit.sample_validity`) is not fused, as ``mag=None`` (no error). The
         result is a new array, never written again (for the compiled methods a row of a
         block of 64 that the stream fills in order).
         """
