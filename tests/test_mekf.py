@@ -618,11 +618,14 @@ def test_stream_rejects_bad_samples_and_keeps_state():
     state = est.get_state()
     with pytest.raises(ValueError):
         est.update(np.array([0.0, math.nan, 0.0]), a, m)
-    with pytest.raises(ValueError):
-        est.update(g, a, np.array([math.inf, 0.0, 0.0]))
     with pytest.raises(ValueError, match="shape"):
         est.update(np.zeros(4), a, m)
     np.testing.assert_array_equal(est.get_state(), state)
+    # a magnetometer sample that cannot be a field is no sample (issue 19), not an error
+    q_inf = est.update(g, a, np.array([math.inf, 0.0, 0.0]))
+    est.set_state(state)
+    np.testing.assert_array_equal(q_inf, est.update(g, a, None))
+    est.set_state(state)
     # lists and other dtypes take the converting path, with the same result
     q1 = est.update(g, a, m)
     est.set_state(state)
