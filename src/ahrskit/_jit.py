@@ -163,6 +163,23 @@ else:
         return numba.njit(*args, **options)
 
 
+def index_helper(func: F) -> F:
+    """Decorator of a small integer helper (an index into a buffer) called with constants.
+
+    A numba dispatcher compiles a new specialisation for every distinct *literal* argument
+    (``pidx(1, 0)``, ``pidx(2, 6)``, … each a compile of its own: 185 of them, a fifth of
+    ``mekf-smoother``'s first call). ``register_jitable`` types its calls with the
+    arguments' plain types first, so it compiles once per argument types; LLVM inlines and
+    folds the small body at every call site all the same (integer arithmetic: the outputs'
+    bits do not depend on it). With ``AHRSKIT_DISABLE_JIT=1`` it is the Python function.
+    """
+    if JIT_DISABLED:
+        return func
+    from numba.extending import register_jitable
+
+    return register_jitable(error_model="numpy")(func)
+
+
 def stream_entry(func: F) -> F:
     """Decorator of a streaming entry point: compiled without numba's runtime.
 

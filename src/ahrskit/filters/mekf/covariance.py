@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ahrskit._jit import index_helper
 from ahrskit.filters.mekf.layout import (
     NX,
     S_P,
@@ -17,7 +18,7 @@ from ahrskit.filters.mekf.layout import (
 )
 
 
-@kernel
+@index_helper
 def pidx(i, j):
     """Index of :math:`P_{ij}` in the buffer's upper-triangle storage (constant once inlined)."""
     if i <= j:

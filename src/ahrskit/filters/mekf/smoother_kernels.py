@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ahrskit._fastmath import fma
+from ahrskit._jit import index_helper
 from ahrskit._simd import v4_add, v4_fma, v4_load, v4_of, v4_scale, v4_store, v4_sub
 from ahrskit.filters.mekf.covariance import propagate_upper
 from ahrskit.filters.mekf.geometry import earth_specific_force, rotation_into, rotvec_mul
@@ -41,13 +42,13 @@ from ahrskit.filters.small_angles import atan_ratio
 
 
 
-@kernel
+@index_helper
 def packed(i, j):
     """Index of :math:`P_{ij}` (``i ≤ j``) in the packed upper triangle (row by row)."""
     return i * (2 * NX - 1 - i) // 2 + j
 
 
-@kernel
+@index_helper
 def packed_sym(i, j):
     """Index of :math:`P_{ij}` (any order) in the packed upper triangle."""
     return packed(i, j) if i <= j else packed(j, i)
