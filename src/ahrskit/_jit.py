@@ -156,7 +156,7 @@ else:
 
     def njit(*args: Any, **kwargs: Any) -> Any:
         """``numba.njit`` with ahrskit's options (``cache=True``, no fastmath)."""
-        options = {"cache": True, "fastmath": False, "nogil": True}
+        options: dict[str, Any] = {"cache": True, "fastmath": False, "nogil": True}
         options.update(kwargs)
         if len(args) == 1 and callable(args[0]):
             return numba.njit(**options)(args[0])

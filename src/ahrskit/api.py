@@ -112,7 +112,8 @@ class Estimate(quaternion.EulerViews):
         return cols
 
 
-def _prepare(gyr, acc, mag, check_unit: bool):
+def _prepare(gyr, acc, mag, check_unit: bool) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                     NDArray[np.float64] | None]:
     gyr = as_samples(gyr, "gyr")
     n = gyr.shape[0]
     acc = as_samples(acc, "acc", n)
@@ -265,10 +266,12 @@ def _positive_dt(dt: Any) -> float:
     return step
 
 
-def _apply_calibration(calibration, gyr, acc, mag):
+def _apply_calibration(calibration, gyr, acc, mag) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
     from ahrskit.calibration import as_calibration
 
-    return as_calibration(calibration).apply(gyr=gyr, acc=acc, mag=mag)
+    return as_calibration(calibration).apply(  # type: ignore[return-value]  # gyr, acc given
+        gyr=gyr, acc=acc, mag=mag)
 
 
 class Estimator:
@@ -334,7 +337,8 @@ class Estimator:
             # the stream's one-call fast path shadows the method below (same signature and
             # behaviour; inputs it does not take go back to Estimator.update). It is bound to
             # this stream's buffer: copies and unpickled estimators bind their own.
-            self.update = bind(self._dt, self._uses_mag, self._update_any)
+            self.update = bind(  # type: ignore[method-assign]  # on purpose (see above)
+                self._dt, self._uses_mag, self._update_any)
 
     def __getstate__(self) -> dict[str, Any]:
         """Method, rate, frame, parameters and the stream (not the bound fast path)."""
@@ -409,7 +413,7 @@ class Estimator:
             mag = None
         if not self._plain:
             gyr, acc, mag = self.conventions.inputs(gyr, acc, mag)
-        n = gyr.shape[0]
+        n = gyr.shape[0]  # type: ignore[union-attr]  # arrays: Conventions.inputs is untyped
         if dt is None:
             periods = np.full(n, self._dt)
         else:
@@ -421,7 +425,8 @@ class Estimator:
         if block is not None:
             q = block(gyr, acc, mag, periods)
         else:
-            q = np.array([self._stream_update(gyr[i], acc[i], None if mag is None else mag[i],
+            q = np.array([self._stream_update(gyr[i], acc[i],  # type: ignore[index]
+                                              None if mag is None else mag[i],  # type: ignore[index]
                                               float(periods[i])) for i in range(n)])
         return q if self._plain else self.conventions.output(q)
 

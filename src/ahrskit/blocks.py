@@ -141,7 +141,7 @@ class BlockRunner:
         quat, diagnostics = self._step(gyr, acc, mag if self.spec.uses_mag else None, dt)
         n0, self._n = self._n, self._n + gyr.shape[0]
         times = (np.asarray(block.t_s, dtype=np.float64) if block.t_s is not None
-                 else np.arange(n0, self._n, dtype=np.float64) / float(self.rate_hz))
+                 else np.arange(n0, self._n, dtype=np.float64) / float(self.rate_hz))  # type: ignore[arg-type]  # _periods: rate_hz given without t_s
         return Estimate(quat=self.conventions.output(quat), method=self.method,
                         params=self.params, frame=self.conventions.frame.value,
                         diagnostics=diagnostics, t_s=times,

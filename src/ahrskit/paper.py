@@ -92,7 +92,7 @@ def _calibrate(cfg, errors, fld, rng, rate_hz, mag_method):
     calib = calibrate_paper(still, rot_z, rot_y, mag_method=mag_method, device=cfg)
     if rot_z.mag is None:
         return calib, None, None
-    raw = np.vstack([rot_z.mag, rot_y.mag])
+    raw = np.vstack([rot_z.mag, rot_y.mag])  # type: ignore[list-item]  # both or neither
     return calib, raw, calib.apply(mag=raw)[2]
 
 

@@ -123,7 +123,8 @@ FLAGS = ("rest", "acc_rejected", "mag_disturbed")
 
 def _plot_diagnostics(ax_bias, ax_flags, t_s, diag) -> None:
     """Gyro-bias estimates (°/s) and the flags as stacked 0/1 traces, per method."""
-    ticks, names = [], []
+    ticks: list[float] = []
+    names: list[str] = []
     for method, d in diag.items():
         if "gyr_bias" in d:
             bias = np.degrees(np.asarray(d["gyr_bias"]))

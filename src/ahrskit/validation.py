@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -428,7 +429,7 @@ def sample_periods(n: int, rate_hz: float | None, t_s: ArrayLike | None) -> NDAr
     if rate_hz is not None:
         rate = check_rate(rate_hz)
         return np.full(n, 1.0 / rate)
-    t = timestamps_s(t_s, n)
+    t = timestamps_s(t_s, n)  # type: ignore[arg-type]  # t_s given: checked above
     if not np.all(np.isfinite(t)):
         raise ValueError("t_s contains NaN or inf")
     dt = np.diff(t)
@@ -486,7 +487,7 @@ def _is_real_number(value: object) -> bool:
 MAX_PARAMETER = 1e100
 
 
-def check_positive(values: Mapping[str, object]) -> None:
+def check_positive(values: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` naming the first value that is not a positive finite number.
 
     For the parameter dataclasses' ``validate()``: ``values`` maps parameter names (with

@@ -246,6 +246,7 @@ def fit_accelerometer(
         raise UnfitCaptureError(report)
     means = np.array([p.mean_acc_m_s2 for p in poses])
     cal = fit_accelerometer_poses(means, model=model, gravity_m_s2=gravity_m_s2, poses=tuple(poses))
+    assert cal.report is not None  # a fit always reports
     cal.report.metrics["n_rejected_rows"] = float(rejected)
     return cal
 

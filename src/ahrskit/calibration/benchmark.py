@@ -83,7 +83,7 @@ def tumble_table(seed: int = 1, outliers: float = 0.02) -> list[dict]:
                 "direction_error_max_deg": float(_angles_deg(clean, u @ u_rot).max()),
                 "heading_rms_deg": float(np.degrees(np.sqrt(np.mean(heading**2)))),
                 "fit_ms": ms,
-                "fit_ok": cal.report.fit_ok,
+                "fit_ok": cal.report.fit_ok,  # type: ignore[union-attr]  # a fit reports
             }
         )
     return rows
@@ -114,8 +114,9 @@ def paper_table(seed: int = 5) -> dict:
                 np.degrees(np.abs(cal.gyro_offset_rad_s - errors.gyr_bias_rad_s).max())
             ),
             "accel_offset_error_m_s2": float(np.abs(cal.accel_offset_m_s2 - true_acc).max()),
-            "hard_iron_error_ut": float(np.abs(cal.mag.hard_iron_ut - hard).max()),
-            "scale_error_percent": (100 * (np.diag(cal.mag.soft_iron) * scale - 1)).tolist(),
+            "hard_iron_error_ut": float(np.abs(cal.mag.hard_iron_ut - hard).max()),  # type: ignore[union-attr]
+            "scale_error_percent": (100 * (np.diag(cal.mag.soft_iron)  # type: ignore[union-attr]
+                                            * scale - 1)).tolist(),
         }
     return out
 

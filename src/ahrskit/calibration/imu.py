@@ -136,7 +136,7 @@ class ImuCalibration:
         if self.gyro_temp_coeff_rad_s_per_c is not None:
             coeff = _as_vector3(self.gyro_temp_coeff_rad_s_per_c, "gyro_temp_coeff_rad_s_per_c")
             set_(self, "gyro_temp_coeff_rad_s_per_c", coeff)
-            set_(self, "gyro_temp_ref_c", float(self.gyro_temp_ref_c))
+            set_(self, "gyro_temp_ref_c", float(self.gyro_temp_ref_c))  # type: ignore[arg-type]  # both or neither, checked above
         set_(self, "device", _device_dict(self.device))
 
     def _check_plausible(self) -> None:

@@ -210,7 +210,8 @@ class MagCalibration:
         cls, soft_iron_matrix: ArrayLike, hard_iron_offset: ArrayLike, field_ut: float | None = None
     ) -> MagCalibration:
         """Import Fusion's ``softIronMatrix`` (3, 3) and ``hardIronOffset`` (3,) µT."""
-        return cls(hard_iron_offset, soft_iron_matrix, field_ut, "fusion")
+        return cls(_as_vector3(hard_iron_offset, "hard_iron_ut"),
+                   _as_matrix3(soft_iron_matrix, "soft_iron"), field_ut, "fusion")
 
     def to_matlab(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """MATLAB ``magcal`` layout ``(A, b)``: ``C = (D − b)·A`` with samples as rows.
@@ -224,7 +225,8 @@ class MagCalibration:
         cls, a: ArrayLike, b: ArrayLike, field_ut: float | None = None
     ) -> MagCalibration:
         """Import MATLAB ``magcal``'s ``A`` (3, 3) and ``b`` (1, 3) or (3,) µT (``S = Aᵀ``)."""
-        return cls(b, np.asarray(a, dtype=np.float64).T, field_ut, "matlab")
+        return cls(_as_vector3(b, "hard_iron_ut"), np.asarray(a, dtype=np.float64).T, field_ut,
+                   "matlab")
 
     def to_minmax(self) -> dict[str, list]:
         """Offsets and per-axis scales ``c_i = scale_i (u_i − offset_i)``.
@@ -249,7 +251,8 @@ class MagCalibration:
         cls, offset_ut: ArrayLike, scale: ArrayLike, field_ut: float | None = None
     ) -> MagCalibration:
         """Import per-axis offsets (3,) µT and scales (3,)."""
-        return cls(offset_ut, np.diag(_as_vector3(scale, "scale")), field_ut, "minmax")
+        return cls(_as_vector3(offset_ut, "hard_iron_ut"), np.diag(_as_vector3(scale, "scale")),
+                   field_ut, "minmax")
 
 
 # --- fitting ------------------------------------------------------------------------------

@@ -245,7 +245,7 @@ def fit_noise_model(
         taus_s=taus,
         adev_fit=np.sqrt(model),
         coefficients=c,
-        covariance=cov,
+        covariance=np.asarray(cov, dtype=np.float64),
     )
 
 

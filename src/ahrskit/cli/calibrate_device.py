@@ -250,7 +250,8 @@ def _collect(pump: _Pump, n: int, start: float, ticket, progress) -> dict[str, A
         parts[-1]["mag"] = None if block.mag is None else block.mag[keep]
         got += int(keep.sum())
         progress(min(got, n))
-    out = {k: np.concatenate([p[k] for p in parts])[:n] for k in ("gyr", "acc", "t_s")}
+    out: dict[str, Any] = {k: np.concatenate([p[k] for p in parts])[:n]
+                           for k in ("gyr", "acc", "t_s")}
     out["mag"] = None if parts[0]["mag"] is None else np.concatenate([p["mag"] for p in parts])[:n]
     return out
 

@@ -268,7 +268,7 @@ def _estimate_in_blocks(job, options, args, counted, console) -> dict[str, Any]:
         from ahrskit.plots import plot_estimate
 
         plot_estimate(job.plot, _concat(kept), title=job.source.name)
-    return stats.summary()
+    return stats.summary()  # type: ignore[union-attr]  # hdf5_blocks yields a block at least
 
 
 def _thin(est, start: int, step: int):

@@ -41,7 +41,8 @@ def _columns(est: Any, quat_order: str) -> dict[str, np.ndarray]:
 
 
 def _header(est: Any, quat_order: str) -> dict[str, str]:
-    params = dataclasses.asdict(est.params) if dataclasses.is_dataclass(est.params) else {}
+    params = (dataclasses.asdict(est.params) if dataclasses.is_dataclass(est.params)
+              and not isinstance(est.params, type) else {})
     return {"method": est.method, "frame": est.frame, "quat_order": quat_order,
             "declination_rad": repr(est.declination_rad), "params": json.dumps(params)}
 

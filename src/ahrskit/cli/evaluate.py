@@ -287,7 +287,7 @@ class ProgressBar:
 
     def __init__(self, enabled: bool, total: int, label: str) -> None:
         self.enabled, self.total, self.label = enabled, total, label
-        self._bar = None
+        self._bar: Any = None
 
     def __enter__(self):
         if not self.enabled:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -14,7 +15,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def format_table() -> list[dict[str, object]]:
+def format_table() -> list[dict[str, Any]]:
     """One row per format: name, suffixes, read/write roles, extra, whether it is installed."""
     from ahrskit.io.registry import FOLDER, FORMATS
 

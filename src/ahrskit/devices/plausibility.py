@@ -41,6 +41,7 @@ from ahrskit.devices.protocol import (
     STATUS_MAG_OVERFLOW,
     Hello,
     RawSample,
+    Stats,
 )
 
 __all__ = [
@@ -121,7 +122,7 @@ def continues(prev: RawSample, seq: int, raw_t: int, period_us: float | None) ->
 class Accepted:
     """Samples believed by :meth:`StreamGate.offer`, with the hello frames they confirmed."""
 
-    items: list[Hello | RawSample] = field(default_factory=list)
+    items: list[Hello | RawSample | Stats] = field(default_factory=list)
     dropped: int = 0
     duplicates: int = 0
     implausible: int = 0
@@ -198,6 +199,7 @@ class StreamGate:
             if missing is not None:
                 self._release_between(sample, out)
                 last = self._last
+                assert last is not None  # _release_between keeps a last sample
                 missing = (sample.seq - last.seq - 1) % SEQ_MOD
                 self._emit(sample, missing, (sample.t_us - last.t_us) % TIME_MOD, out)
                 return
@@ -243,6 +245,7 @@ class StreamGate:
         chain, self._chain = self._chain, []
         for held in chain:
             last = self._last
+            assert last is not None  # called with a last sample only
             gap = (sample.seq - last.seq) % SEQ_MOD
             dt = (sample.t_us - last.t_us) % TIME_MOD
             step = (held.t_us - last.t_us) % TIME_MOD

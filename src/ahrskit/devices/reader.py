@@ -22,7 +22,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +30,9 @@ from numpy.typing import NDArray
 from ahrskit.devices.parser import FrameParser, ParserStats
 from ahrskit.devices.protocol import STATUS_IMU_I2C_ERROR, STATUS_MAG_ABSENT, Hello, RawSample
 from ahrskit.devices.text_parser import TextLineParser
+
+if TYPE_CHECKING:
+    from ahrskit.sensors import DeviceConfig
 
 __all__ = ["FORMATS", "DeviceReader", "SampleBlock"]
 
@@ -119,7 +122,7 @@ class DeviceReader:
         self._with_mag: bool | None = None  # mag layout of the output, fixed by the first block
         self._t0 = clock()
         self._last_request = -np.inf
-        self.config = None
+        self.config: DeviceConfig | None = None
         self.hello: Hello | None = None
         self.i2c_error_samples = 0
         self.config_assumed = False
@@ -308,6 +311,7 @@ class DeviceReader:
         if not good:
             return []
         cfg = self.config
+        assert cfg is not None  # samples are held until a configuration is known
         acc = np.array([s.acc for s, _ in good], dtype=np.float64)
         gyr = np.array([s.gyr for s, _ in good], dtype=np.float64)
         status = np.array([s.status for s, _ in good], dtype=np.int64)

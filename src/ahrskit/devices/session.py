@@ -182,7 +182,7 @@ def open_session(
     if simulate:
         return _simulated_session(device, spec, seconds, fmt, sim_speed, sim_counts, sim_idle)
     if i2c_bus is not None:
-        source = I2CSource(i2c_bus)
+        source: I2CSource | SerialSource = I2CSource(i2c_bus)
         return DeviceSession(DeviceReader(source, fmt="binary", fallback=fallback), source)
     assert port is not None
     source = SerialSource(port, baud)
@@ -202,7 +202,7 @@ def _simulated_session(device, spec, seconds, fmt, speed, counts, idle) -> Devic
 
             def idle(_n: int) -> CountBlock:
                 block = simulated_counts(cfg, _IDLE_BLOCK_S, SIM_RATE_HZ, rng)
-                truth.append(block.quat)
+                truth.append(block.quat)  # type: ignore[arg-type]
                 return block
 
     session = open_simulated_session(cfg, counts, idle=idle, faults=spec, speed=speed, fmt=fmt)
@@ -239,7 +239,7 @@ def open_simulated_session(
 
 def session_from_args(args, **overrides: Any) -> DeviceSession:
     """:func:`open_session` with the options of ``add_device_arguments``."""
-    options = {
+    options: dict[str, Any] = {
         "port": getattr(args, "port", None),
         "baud": getattr(args, "baud", 115200),
         "i2c_bus": getattr(args, "i2c_bus", None),

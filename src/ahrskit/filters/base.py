@@ -53,11 +53,12 @@ class Stream(Protocol):
         """Take one sample (rad/s, m/s², µT or None, period in s); return the quaternion (4,)."""
         ...
 
-    def get_state(self) -> NDArray[np.float64]:
-        """A copy of the internal state (to restore later with :meth:`set_state`)."""
+    def get_state(self) -> Any:
+        """A copy of the internal state (to restore later with :meth:`set_state`): a named
+        ``State`` mapping for the built-in filters, a vector for the peers' wrappers."""
         ...
 
-    def set_state(self, state: NDArray[np.float64]) -> None:
+    def set_state(self, state: Any) -> None:
         """Restore a state returned by :meth:`get_state`."""
         ...
 

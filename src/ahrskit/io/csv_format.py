@@ -74,7 +74,7 @@ def _counts_to_si(path: Path, device: dict[str, Any] | None, table: SensorTable)
         raise fail(path, f"cannot convert counts with device {device}: {exc}") from None
     data["gyr"], data["acc"] = si.gyr, si.acc
     if "mag" in data:
-        data["mag"] = si.mag
+        data["mag"] = si.mag  # type: ignore[assignment]  # not None: mag counts given
 
 
 def _rate(path: Path, meta: dict[str, Any]) -> float | None:

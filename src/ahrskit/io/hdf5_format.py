@@ -213,7 +213,8 @@ def read_estimate(path: Path) -> dict[str, Any]:
         try:
             header = {k: (v.decode() if isinstance(v, bytes) else str(v))
                       for k, v in f.attrs.items()}
-            out = {k: read_dataset(path, f, k) for k in ("t_s", "quat", "euler_deg")}
+            out: dict[str, Any] = {k: read_dataset(path, f, k)
+                                   for k in ("t_s", "quat", "euler_deg")}
             out["order"] = str(f["quat"].attrs.get("order", "wxyz"))
             diagnostics = {k: read_dataset(path, f, f"diagnostics/{k}")
                            for k in f.get("diagnostics", {})}

@@ -63,7 +63,7 @@ class _ItemTasks(Sequence):
     def __len__(self) -> int:
         return len(self.items)
 
-    def __getitem__(self, i):  # type: ignore[override]
+    def __getitem__(self, i):
         if i not in self._built:
             self._built[i] = (as_item(self.items[i], True), self.method, self.params)
         return self._built[i]
@@ -144,7 +144,7 @@ def estimate_many(
     _check_method(method, params)
     names = [item_name(item, i) for i, item in enumerate(items)]
     local = [(item, method, params) for item in items]
-    run = {
+    run: dict[str, Any] = {
         "local": local, "names": names, "sizes": [item_samples(x) for x in items],
         "method": method, "jobs": jobs, "progress": progress,
     }  # fmt: skip

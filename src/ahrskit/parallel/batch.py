@@ -223,7 +223,7 @@ def run_batch(
         _on_executor(batch, executor)
         return batch.results
     auto = jobs is None or jobs == "auto"
-    processes = min(n, available_cpus() if auto else max(1, int(jobs)))
+    processes = min(n, available_cpus() if auto else max(1, int(jobs)))  # type: ignore[arg-type]  # not None
     todo = list(range(n))
     methods = set(batch.methods)
     if processes >= 2 and auto:

@@ -119,7 +119,7 @@ def estimate_task(item: Recording | FileRef, method: str, kwargs: dict[str, Any]
     """One task of :func:`ahrskit.estimate_many` (a module-level function: workers import
     it from the package and never need the caller's ``__main__``)."""
     rec = resolve(item)
-    return rec if rec is STALE else run_estimate(rec, method, kwargs)
+    return rec if isinstance(rec, str) else run_estimate(rec, method, kwargs)  # str: STALE
 
 
 def split_method(name: str) -> tuple[str, str | None]:

@@ -135,9 +135,9 @@ class _AhrsStream:
         a = np.asarray(acc, dtype=np.float64)
         m = None if mag is None else np.asarray(mag, dtype=np.float64)
         if self.q is None:
-            self.q = self._initial(a, m)
+            self.q = self._initial(a, m)  # type: ignore[attr-defined]  # each subclass's
         else:
-            self.q = self._step(self.q, g, a, m, float(dt_s))
+            self.q = self._step(self.q, g, a, m, float(dt_s))  # type: ignore[attr-defined]
         return self._to_enu(self.q)
 
     def get_state(self) -> NDArray[np.float64]:

@@ -214,7 +214,7 @@ class VqfStream:
 
 
 _PRESETS = {"default": VqfParams()}
-_COMMON = {"params_type": VqfParams, "presets": _PRESETS}
+_COMMON: dict[str, Any] = {"params_type": VqfParams, "presets": _PRESETS}
 _DIAG9 = ("gyr_bias", "gyr_bias_sigma", "rest", "mag_disturbed", "delta")
 _DIAG6 = ("gyr_bias", "gyr_bias_sigma", "rest")
 

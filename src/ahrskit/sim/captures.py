@@ -139,7 +139,8 @@ def rotation_trajectory(
     seg = Segment("rotate", 0.0, float(t[-1]), label)
     traj = trajectory_from_euler(t, angles, rates, rate_hz, [seg], f"rotation-{axis}")
     if moved:
-        traj = add_shake(traj, 0.0, float(t[-1]), rng, amplitude_m_s2=3.0)
+        traj = add_shake(traj, 0.0, float(t[-1]), rng,  # type: ignore[arg-type]  # given when moved
+                         amplitude_m_s2=3.0)
     return traj
 
 

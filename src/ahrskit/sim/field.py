@@ -133,7 +133,8 @@ class MagneticField:
         s = np.eye(3) if soft_iron is None else np.asarray(soft_iron, dtype=np.float64)
         if s.shape == (3,):
             s = np.diag(s)
-        return replace(self, hard_iron_ut=tuple(np.asarray(hard_iron_ut, float)), soft_iron=s)
+        return replace(self, hard_iron_ut=tuple(np.asarray(hard_iron_ut, float)),
+                       soft_iron=_as_matrix3(s, "soft_iron"))
 
     def with_random_distortion(
         self,

@@ -33,9 +33,10 @@ simulation is, if anything, slightly pessimistic.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -245,7 +246,7 @@ class SimCapture(quaternion.EulerViews):
     field: MagneticField | None
     errors: ImuErrors
     name: str = ""
-    meta: dict[str, Any] = field(default_factory=dict)
+    meta: dict[str, Any] = dataclasses.field(default_factory=dict)  # `field` is an attribute
     acc_bias_m_s2: NDArray[np.float64] | None = None
 
     def __len__(self) -> int:

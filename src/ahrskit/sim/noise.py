@@ -94,7 +94,7 @@ def _flicker_design(rate_hz: float, correlation_s) -> tuple[NDArray, NDArray]:
     t = _check_correlation(correlation_s, rate_hz)
     phi = np.exp(-1.0 / (rate_hz * t))
     top = max(t.max() * rate_hz / 10.0, 2.0)
-    grid = np.unique(np.round(np.geomspace(1.0, top, 300)))
+    grid = np.unique(np.round(np.geomspace(1.0, top, 300))).astype(np.float64, copy=False)
     weights, _ = nnls(_ar1_avar(grid, phi), np.ones(grid.size), maxiter=10 * t.size)
     return phi, weights * FLICKER_FLOOR**2
 

@@ -386,7 +386,7 @@ def paper_scenario(
             steps,
             rate_hz,
             rate_dps=rate_dps,
-            start=tuple(start),
+            start=(start[0], start[1], start[2]),
             ramp_s=ramp_s,
             name=f"paper-{axis}",
         )
@@ -560,7 +560,8 @@ def add_shake(
         wave *= window
         extra[inside, axis] = amplitude_m_s2 * wave / max(float(np.max(np.abs(wave))), 1e-12)
     seg = Segment("shake", float(start_s), float(start_s + duration_s), "shake")
-    return replace(traj, acc_free=traj.acc_free + extra, segments=(*traj.segments, seg))
+    acc_free = traj.acc_free + extra  # type: ignore[operator]  # never None after __post_init__
+    return replace(traj, acc_free=acc_free, segments=(*traj.segments, seg))
 
 
 def with_rest(traj: Trajectory, before_s: float = 0.0, after_s: float = 0.0) -> Trajectory:

@@ -188,7 +188,7 @@ def run(s, c, gyr, acc, mag, has_mag, dt, q_out, d_out):
         t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, i0, m, w, j0, n, v, d_out)
         output_pass(j0, n, v, q_out, d_out)
         heading_measurement_pass(cf, mag, has_mag, i0, m, w)
-        j0, n = i0, m
+        j0, n = i0, m  # type: ignore[assignment]  # intp at run time too
     if n > 0:
         v = work[(j0 // BLOCK) % 2]
         t, yaw, py = recursion_pass(t, yaw, py, cf, has_mag, dt, j0, none, v, j0, n, v, d_out)

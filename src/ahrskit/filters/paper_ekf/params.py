@@ -69,7 +69,7 @@ class PaperEkfParams:
                 "q_per_step_rad2, r_acc_per_step_rad2 and r_mag_per_step_rad2 go together: "
                 "set all three (Table 5 style) or none (densities)"
             )
-        values = {
+        values: dict[str, float | None] = {
             "gyr_noise_rad_s_sqrt_hz": self.gyr_noise_rad_s_sqrt_hz,
             "acc_angle_noise_rad_sqrt_hz": self.acc_angle_noise_rad_sqrt_hz,
             "mag_angle_noise_rad_sqrt_hz": self.mag_angle_noise_rad_sqrt_hz,
