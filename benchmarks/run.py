@@ -62,6 +62,8 @@ class Config:
     n_max: int | None
     #: methods of the start-up and memory tables
     startup_methods: tuple[str, ...] = ("paper-ekf", "mekf", "mekf-smoother", "vqf")
+    #: samples of the probe run that sizes each timed batch run (:func:`affordable_n`)
+    probe: int = 300
 
 
 def make_config(args: argparse.Namespace) -> Config:
@@ -69,7 +71,7 @@ def make_config(args: argparse.Namespace) -> Config:
         ns = tuple(n for n in (1_000, 10_000, 100_000) if n <= (args.max_n or 100_000))
         return Config(repeats=2, stream_calls=1_000, budget_s=0.05, scaling_ns=ns,
                       fresh_cache_startup=args.fresh_cache, n_max=args.max_n,
-                      startup_methods=("paper-ekf",))
+                      startup_methods=("paper-ekf",), probe=50)  # ahrs' EKF: 300 take seconds
     ns = tuple(n for n in (1_000, 10_000, 100_000, 1_000_000, 10_000_000)
                if n <= (args.max_n or 10_000_000))
     return Config(repeats=5, stream_calls=20_000, budget_s=0.4, scaling_ns=ns,
@@ -213,7 +215,7 @@ def bench_batch(data: dict[str, Any], cfg: Config) -> list[dict[str, Any]]:
             def api(n, name=name):
                 return ahrskit.estimate(g[:n], a[:n], m[:n], rate_hz=hz, method=name)
 
-            n = affordable_n(api, data["n"], cfg.budget_s)
+            n = affordable_n(api, data["n"], cfg.budget_s, cfg.probe)
             repeats = cfg.repeats if n == data["n"] else min(cfg.repeats, 2)  # slow: a slice
             params = make_params(spec)
             dt = sample_periods(n, hz, None)
@@ -250,7 +252,7 @@ def bench_peers_direct(data: dict[str, Any], cfg: Config) -> list[dict[str, Any]
 
     def add(name, run_n, n_full=data["n"]):
         try:
-            n = affordable_n(run_n, n_full, cfg.budget_s)
+            n = affordable_n(run_n, n_full, cfg.budget_s, cfg.probe)
             wall, cpu = best_of(lambda: run_n(n), cfg.repeats)
             rows.append({"peer": name, "samples": n, "samples_per_s": rate(n, wall),
                          "cpu_samples_per_s": rate(n, cpu)})
