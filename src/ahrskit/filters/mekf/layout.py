@@ -130,8 +130,9 @@ FROZEN_BY_VEL = 0b00000100
 
 # float divisions without Python's zero test (all denominators are checked or positive)
 kernel = njit(error_model="numpy")
-#: The parts of ``predict`` and ``correct``: inlined in numba's IR (LLVM alone left ~12 calls
-#: per sample, each passing exploded array structs; inlined, every buffer index is a
-#: constant). ``predict`` and ``correct`` themselves are compiled once and called (inlining
-#: them into every loop would multiply the compile time).
-part = njit(error_model="numpy", inline="always")
+#: The parts of ``step``: each compiled once and inlined by LLVM (``forceinline``: LLVM's
+#: ``alwaysinline``; left to its heuristics LLVM kept ~12 calls per sample, each passing
+#: exploded array structs; inlined, every buffer index is a constant). Inlining them in
+#: numba's IR instead (``inline="always"``) gave the same bits and speed but re-typed a part
+#: at every call site: twice the compile (docs/speed-summary.md, "Cold start").
+part = njit(error_model="numpy", forceinline=True)
