@@ -19,7 +19,9 @@ __all__ = ["apply_calibration", "device_gyro_range_rad_s", "fusable_mag", "fused
            "prepare_samples", "unpack_recording", "with_gyro_range"]
 
 
-def prepare_samples(gyr, acc, mag, mag_valid=None):
+def prepare_samples(gyr, acc, mag, mag_valid=None) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None,
+        NDArray[np.bool_] | None]:
     """The samples checked (N, 3), and the magnetometer's rows not to fuse set to NaN:
     ``(gyr, acc, mag, skipped)`` (see :func:`ahrskit.sample_validity.mag_rows_for_fusion`;
     ``skipped`` (N,) bool, or None without magnetometer)."""
@@ -78,12 +80,14 @@ def with_gyro_range(spec: Any, params: dict[str, Any],
     return {**params, "gyr_range_rad_s": gyro_range_rad_s} if "gyr_range_rad_s" in names else params
 
 
-def apply_calibration(calibration, gyr, acc, mag, skipped=None):
+def apply_calibration(calibration, gyr, acc, mag, skipped=None) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
     """The calibration applied; magnetometer rows not to fuse stay NaN."""
     from ahrskit.calibration import as_calibration
 
     if mag is None or skipped is None or not skipped.any():
-        return as_calibration(calibration).apply(gyr=gyr, acc=acc, mag=mag)
+        return as_calibration(calibration).apply(  # type: ignore[return-value]  # gyr, acc given
+            gyr=gyr, acc=acc, mag=mag)
     gyr, acc, mag = as_calibration(calibration).apply(
         gyr=gyr, acc=acc, mag=np.where(skipped[:, None], 0.0, mag))
     mag[skipped] = np.nan

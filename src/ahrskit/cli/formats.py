@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from ahrskit.cli.common import print_listing
 
@@ -15,7 +16,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def format_table() -> list[dict[str, object]]:
+def format_table() -> list[dict[str, Any]]:
     """One row per format: name, suffixes, read/write roles, extra, whether it is installed."""
     from ahrskit.io.registry import FOLDER, FORMATS
 
@@ -47,7 +48,7 @@ def run(args) -> int:
                          notes=notes, width=160)  # fmt: skip
 
 
-def _cells(r: dict[str, object]) -> list[str]:
+def _cells(r: dict[str, Any]) -> list[str]:
     """A format's cells: name, suffixes, writers, the extra it needs, description."""
     from rich.markup import escape
 

@@ -142,10 +142,11 @@ class _AhrsStream:
         a = np.asarray(acc, dtype=np.float64)
         m = mag_or_none(None if mag is None else np.asarray(mag, dtype=np.float64))
         if self.q is None or (m is not None and not self.heading_from_mag):
-            self.q = self._initial(a, m)  # the start, or the first usable field after it
+            # the start, or the first usable field after it (_initial: each subclass's)
+            self.q = self._initial(a, m)  # type: ignore[attr-defined]
             self.heading_from_mag = m is not None
         else:
-            self.q = self._step(self.q, g, a, m, float(dt_s))
+            self.q = self._step(self.q, g, a, m, float(dt_s))  # type: ignore[attr-defined]
         return self._to_enu(self.q)
 
     def get_state(self) -> NDArray[np.float64]:

@@ -224,7 +224,7 @@ def paper_scenario(
             steps,
             rate_hz,
             rate_dps=rate_dps,
-            start=tuple(start),
+            start=(start[0], start[1], start[2]),
             ramp_s=ramp_s,
             name=f"paper-{axis}",
         )

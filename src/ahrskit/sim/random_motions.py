@@ -189,7 +189,8 @@ def add_shake(
         wave *= window
         extra[inside, axis] = amplitude_m_s2 * wave / max(float(np.max(np.abs(wave))), 1e-12)
     seg = Segment("shake", float(start_s), float(start_s + duration_s), "shake")
-    return replace(traj, acc_free=traj.acc_free + extra, segments=(*traj.segments, seg))
+    acc_free = traj.acc_free + extra  # type: ignore[operator]  # never None after __post_init__
+    return replace(traj, acc_free=acc_free, segments=(*traj.segments, seg))
 
 
 def with_rest(traj: Trajectory, before_s: float = 0.0, after_s: float = 0.0) -> Trajectory:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from ahrskit._fastmath import fma
+from ahrskit._jit import index_helper
 from ahrskit._simd import v4_add, v4_fma, v4_load, v4_of, v4_scale, v4_store, v4_sub
 from ahrskit.filters.mekf.covariance import propagate_upper
 from ahrskit.filters.mekf.geometry import earth_specific_force, rotation_into, rotvec_mul
@@ -36,7 +37,6 @@ from ahrskit.filters.mekf.layout import (
     S_V,
     W_AE,
     W_R,
-    kernel,
     part,
 )
 from ahrskit.filters.small_angles import atan_ratio
@@ -45,13 +45,13 @@ if NX != 8:  # pragma: no cover - guards a merge that adds error states
     raise ImportError(f"smoother_algebra is written for NX = 8 error states, the layout has {NX}: "
                       "extend transition_times_posterior and the rows of eight")
 
-@kernel
+@index_helper
 def packed(i, j):
     """Index of :math:`P_{ij}` (``i ≤ j``) in the packed upper triangle (row by row)."""
     return i * (2 * NX - 1 - i) // 2 + j
 
 
-@kernel
+@index_helper
 def packed_sym(i, j):
     """Index of :math:`P_{ij}` (any order) in the packed upper triangle."""
     return packed(i, j) if i <= j else packed(j, i)
