@@ -105,6 +105,33 @@ def test_mag_validity_stuck_runs_beyond_the_bound(rng):
     assert v.mag_validity(m, stuck_samples=100)[600:725].sum() == 0
 
 
+def test_mag_validity_stuck_only_while_the_other_sensors_bring_new_data(rng):
+    from ahrskit.sample_validity import changed_rows
+
+    m = _field(1000, rng)
+    m[100:400] = m[100]
+    gyr = rng.normal(0.0, 0.01, (1000, 3))
+    gyr[100:400] = gyr[100]  # the whole device frozen there (a noise-free simulation, say)
+    ok = v.mag_validity(m, fresh=changed_rows(gyr))
+    assert ok.all()  # nothing shows the magnetometer alone stopped
+    gyr[250] += 0.001  # one fresh gyro sample inside the run: the magnetometer is stuck
+    ok = v.mag_validity(m, fresh=changed_rows(gyr))
+    assert not ok[100:400].any() and ok[:100].all() and ok[400:].all()
+    with pytest.raises(ValueError, match="fresh must have shape"):
+        v.mag_validity(m, fresh=np.ones(10, bool))
+
+
+def test_estimate_of_noise_free_constant_samples_uses_the_field():
+    import ahrskit
+
+    n = 600  # more than MAG_STUCK_SAMPLES identical rows in every sensor
+    gyr, acc = np.zeros((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1))
+    mag = np.tile([20.0, 0.0, -40.0], (n, 1))  # x to magnetic north
+    est = ahrskit.estimate(gyr, acc, mag, rate_hz=100.0, method="paper-ekf")
+    assert not est.mag_skipped.any()
+    assert abs((est.heading_deg[-1] + 180.0) % 360.0 - 180.0) < 1.0
+
+
 def test_mag_validity_of_a_clean_capture_is_all_true(rng):
     assert v.mag_validity(_field(500, rng)).all()
     assert v.mag_validity(np.zeros((0, 3))).shape == (0,)

@@ -24,6 +24,7 @@ __all__ = [
     "AK8963_FULL_SCALE_UT",
     "FULL_SCALE_REL_TOL",
     "MAG_STUCK_SAMPLES",
+    "changed_rows",
     "gyro_clipped",
     "mag_rows_for_fusion",
     "mag_sample_usable",
@@ -60,13 +61,30 @@ def _at_full_scale(x: NDArray[np.float64], full_scale: float, name: str) -> NDAr
         return np.any(np.abs(x) >= (1.0 - FULL_SCALE_REL_TOL) * fs, axis=1)
 
 
-def _long_repeats(x: NDArray[np.float64], longest: int) -> NDArray[np.bool_]:
-    """Rows belonging to a run of more than ``longest`` identical consecutive rows."""
+def _long_repeats(x: NDArray[np.float64], longest: int,
+                  fresh: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+    """Rows belonging to a run of more than ``longest`` identical consecutive rows (and, with
+    ``fresh`` (N,) bool — row k brought new data from the other sensors — only runs during
+    which fresh data arrived)."""
     n = x.shape[0]
     same = np.all(x[1:] == x[:-1], axis=1)  # same[k]: row k+1 repeats row k
     starts = np.flatnonzero(np.concatenate([[True], ~same]))
     lengths = np.diff(np.concatenate([starts, [n]]))
-    return np.repeat(lengths > longest, lengths)
+    long_run = lengths > longest
+    if fresh is not None:
+        count = np.cumsum(fresh)  # count[k]: fresh rows among 0..k
+        ends = starts + lengths - 1
+        long_run &= (count[ends] - count[starts]) > 0  # fresh rows among starts+1..ends
+    return np.repeat(long_run, lengths)
+
+
+def changed_rows(*arrays: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """(N,) bool: row k of some array differs from its row k − 1 (row 0: False)."""
+    n = arrays[0].shape[0]
+    out = np.zeros(n, dtype=bool)
+    for a in arrays:
+        out[1:] |= np.any(a[1:] != a[:-1], axis=1)
+    return out
 
 
 def mag_validity(
@@ -74,6 +92,7 @@ def mag_validity(
     *,
     full_scale_ut: float = AK8963_FULL_SCALE_UT,
     stuck_samples: int = MAG_STUCK_SAMPLES,
+    fresh: ArrayLike | None = None,
 ) -> NDArray[np.bool_]:
     r"""Which magnetometer samples can be a field (True) and must not be fused (False).
 
@@ -90,6 +109,10 @@ def mag_validity(
         Measurement range of the magnetometer, µT (AK8963: 4912).
     stuck_samples : int
         Longest run of identical samples that is still believed (a held slow-mode reading).
+    fresh : array (N,) bool, optional
+        Rows where the other sensors brought new data (:func:`changed_rows` of gyro and
+        accelerometer): a run counts as stuck only if fresh data arrived during it, so
+        noise-free simulated samples, constant in every sensor, are not "stuck".
 
     Returns
     -------
@@ -105,7 +128,11 @@ def mag_validity(
     saturated = _at_full_scale(m, full_scale_ut, "full_scale_ut")
     with np.errstate(invalid="ignore"):
         saturated |= np.sum(np.abs(m), axis=1) >= float(full_scale_ut)
-    stuck = _long_repeats(m, int(stuck_samples)) if m.shape[0] else np.zeros(0, bool)
+    fresh_rows = None if fresh is None else np.asarray(fresh, dtype=bool).reshape(-1)
+    if fresh_rows is not None and fresh_rows.shape != (m.shape[0],):
+        raise ValueError(f"fresh must have shape ({m.shape[0]},); got {fresh_rows.shape}")
+    stuck = (_long_repeats(m, int(stuck_samples), fresh_rows) if m.shape[0]
+             else np.zeros(0, bool))
     return finite & ~zero & ~saturated & ~stuck
 
 
@@ -139,12 +166,13 @@ def mag_sample_usable(mx, my, mz):
 
 
 def mag_rows_for_fusion(
-    mag: NDArray[np.float64], mag_valid: ArrayLike | None = None
+    mag: NDArray[np.float64], mag_valid: ArrayLike | None = None,
+    fresh: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """``(mag, skipped)``: the samples (N, 3) with every row not to fuse set to NaN (a copy
-    when some are), and ``skipped`` (N,) bool, the rows :func:`mag_validity` rejects or
-    ``mag_valid`` (a device's flag, (N,) bool) marks False."""
-    skipped = ~mag_validity(mag)
+    when some are), and ``skipped`` (N,) bool, the rows :func:`mag_validity` rejects (with
+    ``fresh`` as there) or ``mag_valid`` (a device's flag, (N,) bool) marks False."""
+    skipped = ~mag_validity(mag, fresh=fresh)
     if mag_valid is not None:
         flag = np.asarray(mag_valid)
         if flag.shape != skipped.shape:
