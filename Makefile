@@ -28,11 +28,12 @@ test: $(VENV)/.installed-dev
 	$(MAKE) test-nojit
 
 # The non-kernel half of the suite with every kernel run as plain Python (the kernels'
-# own tests compare JIT and JIT-off explicitly; running them all as Python would take long).
+# own tests compare JIT and JIT-off explicitly; running them all as Python would take long,
+# and so would the `broad` tests, which run every method over whole BROAD trials).
 NOJIT_TESTS := tests/test_jit.py tests/test_quaternion.py tests/test_validation.py \
 	tests/test_sensors.py tests/test_metrics.py tests/test_io.py tests/test_calibration_imu.py
 test-nojit: $(VENV)/.installed-dev
-	AHRSKIT_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider $(NOJIT_TESTS)
+	AHRSKIT_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -m "not broad" $(NOJIT_TESTS)
 
 # The tests of the kernels' numba internals (stream_entry's _nrt=False, buffer_at,
 # compiled_entry, the _simd intrinsics, fma, the cache stamp) on the LOWEST numba of the
