@@ -310,7 +310,7 @@ def round_robin(loops: dict[str, Any], rounds: int) -> dict[str, float]:
     return best
 
 
-#: The batch contest of issue 5: ahrskit's filters against the peer each must beat.
+#: The batch contest: ahrskit's filters against the peer each must beat.
 CONTEST_METHODS = ("paper-ekf", "mekf", "mekf-smoother")
 
 

@@ -1,4 +1,4 @@
-"""A clipped gyro (a fast turn beyond the full scale) is flagged and trusted less (issue 19)."""
+"""A clipped gyro (a fast turn beyond the full scale) is flagged and trusted less."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Invalid magnetometer samples stay out of every method (issue 19, "Done when").
+"""Invalid magnetometer samples stay out of every method.
 
 A zero, NaN, saturated or device-flagged sample moves no heading by 0.5°; zero rows at the
 start of a recording give the heading of the same recording without them; a streamed sample

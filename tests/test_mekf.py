@@ -634,7 +634,7 @@ def test_stream_rejects_bad_samples_and_keeps_state():
     with pytest.raises(ValueError, match="shape"):
         est.update(np.zeros(4), a, m)
     np.testing.assert_array_equal(est.get_state(), state)
-    # a magnetometer sample that cannot be a field is no sample (issue 19), not an error
+    # a magnetometer sample that cannot be a field is no sample, not an error
     q_inf = est.update(g, a, np.array([math.inf, 0.0, 0.0]))
     est.set_state(state)
     np.testing.assert_array_equal(q_inf, est.update(g, a, None))
